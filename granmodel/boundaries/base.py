@@ -1,0 +1,61 @@
+"""Boundary plugin interface: a boundary supplies its collision rule and transfer rates."""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from granmodel.boundaries import transfer
+from granmodel.geometry.quadrature import CollisionRule
+
+
+class QuadratureOptions(BaseModel):
+    """Resolution of the accessible-area quadrature (see granmodel.geometry.quadrature)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    n_edge: int = Field(8, ge=2, le=64, description="Gauss points along each half Voronoi edge")
+    n_xi: int = Field(6, ge=2, le=64, description="Gauss points in ξ on [0, θ(η)]")
+    n_psi: int = Field(24, ge=2, le=256, description="Gauss points across a ridge")
+
+
+class BoundaryParameters(BaseModel):
+    """Common boundary inputs; plugins subclass this with their own fields and ``kind``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: str
+    restitution: float = Field(gt=0.0, le=1.0, description="wall restitution e_w, 0 < e_w <= 1")
+
+
+class Boundary(ABC):
+    """A vibrating boundary (Chapter 3).
+
+    Subclasses set ``kind`` and ``Parameters`` and return a :class:`CollisionRule`;
+    the transfer rates M, F, D (3.26)–(3.37) follow from the rule.  A boundary with
+    different collision dynamics (e.g. friction) overrides :meth:`transfer_rates`.
+    """
+
+    kind: ClassVar[str]
+    Parameters: ClassVar[type[BoundaryParameters]]
+
+    def __init__(self, params: BoundaryParameters):
+        self.params = params
+
+    @property
+    def restitution(self) -> float:
+        return self.params.restitution
+
+    @abstractmethod
+    def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
+        """Directions and weights of the collision-frequency measure (3.20)."""
+
+    @classmethod
+    def transfer_rates(cls, rule, nu_chi, T, beta, slip, e_w) -> transfer.TransferRates:
+        """M_i (3.29), F_ij (3.33), D_ij (3.34) for an isotropic Maxwellian flow (K̂ = 0).
+
+        ``rule`` is (directions, weights), numeric or symbolic, so that one compiled
+        problem serves every geometry of the same boundary class.
+        """
+        return transfer.transfer_rates(rule, nu_chi, T, beta, slip, e_w)

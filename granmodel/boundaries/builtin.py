@@ -1,0 +1,163 @@
+"""Built-in boundaries: flat wall, square and general skew bump arrays (Sections 3.1, 3.3).
+
+They register through the ``granmodel.boundaries`` entry-point group exactly as a
+third-party plugin would (see pyproject.toml).
+"""
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, ValidationInfo, field_validator, model_validator
+
+from granmodel.boundaries.base import Boundary, BoundaryParameters, QuadratureOptions
+from granmodel.geometry.lattice import BumpLattice, no_touch_radius, ridge_geometry
+from granmodel.geometry.quadrature import CollisionRule, flat_rule, lattice_rule, ridge_rule
+
+
+class FlatParameters(BoundaryParameters):
+    """Flat vibrating wall: every collision has k = n."""
+
+    kind: Literal["flat"] = "flat"
+
+
+class FlatWall(Boundary):
+    kind = "flat"
+    Parameters = FlatParameters
+
+    def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
+        return flat_rule()
+
+
+def _is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
+    return spacing_t <= -1.0 or spacing_alpha <= -1.0 or angle_deg == 0.0
+
+
+def reach(spacing_t: float, spacing_alpha: float, angle_deg: float) -> float:
+    """Largest horizontal distance l from a bump centre to where a flow particle can sit, (3.60)."""
+    alpha = np.radians(angle_deg)
+    if _is_ridge(spacing_t, spacing_alpha, angle_deg):
+        return 0.5 * ridge_geometry(spacing_t, spacing_alpha, alpha)[1]
+    return BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha).voronoi_cell().vertex_radius
+
+
+def _largest_admissible(f, lo: float = -1.0, hi: float = 50.0) -> float:
+    """Largest x in [lo, hi] with f(x) < 0 for an f increasing in x (bisection)."""
+    if f(hi) < 0:
+        return hi
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    return lo
+
+
+def no_touch_violation(spacing_t: float, spacing_alpha: float, angle_deg: float, size_ratio: float,
+                       square: bool = False) -> str | None:
+    """Message if a flow particle can touch the flat base, condition (3.59)–(3.61), else None."""
+    lmax = no_touch_radius(size_ratio)
+    if reach(spacing_t, spacing_alpha, angle_deg) < lmax:
+        return None
+    if square:
+        bound = _largest_admissible(lambda x: reach(x, x, 90.0) - lmax)
+        return (f"square array with spacing {spacing_t:g} violates the no-touch condition (3.59)–(3.61) "
+                f"for size_ratio={size_ratio:g}: the largest admissible spacing is {bound:.6f}")
+    bt = _largest_admissible(lambda x: reach(x, spacing_alpha, angle_deg) - lmax)
+    ba = _largest_admissible(lambda x: reach(spacing_t, x, angle_deg) - lmax)
+    return (f"spacing_t={spacing_t:g} with spacing_alpha={spacing_alpha:g}, angle_deg={angle_deg:g}, "
+            f"size_ratio={size_ratio:g} violates the no-touch condition (3.59)–(3.61) "
+            f"(a flow particle would reach the flat base): the largest admissible spacing_t is {bt:.6f} "
+            f"for this spacing_alpha" + (f", or spacing_alpha <= {ba:.6f} for this spacing_t" if ba > -1 else ""))
+
+
+class _BumpyParameters(BoundaryParameters):
+    size_ratio: float = Field(1.0, gt=0.0, description="r = σ/d, flow-particle over bump diameter")
+
+
+def _array_rule(spacing_t, spacing_alpha, angle_deg, size_ratio, quadrature: QuadratureOptions):
+    alpha = np.radians(angle_deg)
+    if _is_ridge(spacing_t, spacing_alpha, angle_deg):
+        direction, spacing = ridge_geometry(spacing_t, spacing_alpha, alpha)
+        return ridge_rule(direction, spacing, size_ratio, quadrature.n_psi)
+    lattice = BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha)
+    return lattice_rule(lattice, size_ratio, quadrature.n_edge, quadrature.n_xi)
+
+
+class SquareParameters(_BumpyParameters):
+    """Square array: α = 90°, Δ_t = Δ_α (Section 3.1)."""
+
+    kind: Literal["square"] = "square"
+    angle_deg: float = Field(90.0, description="must be 90 for a square array")
+    spacing_alpha: float | None = Field(None, description="must equal spacing_t if given")
+    spacing_t: float = Field(ge=-1.0, description="Δ = s/d, gap between bumps over bump diameter")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _single_spacing(cls, data):
+        if isinstance(data, dict) and "spacing" in data:
+            data = dict(data)
+            data.setdefault("spacing_t", data.pop("spacing"))
+        return data
+
+    @field_validator("spacing_t")
+    @classmethod
+    def _square_and_no_touch(cls, value: float, info: ValidationInfo) -> float:
+        d = info.data
+        if d.get("angle_deg", 90.0) != 90.0:
+            raise ValueError(f"a square array has angle_deg = 90, got {d['angle_deg']} (use kind 'skew')")
+        if d.get("spacing_alpha") is not None and d["spacing_alpha"] != value:
+            raise ValueError(f"a square array has spacing_alpha = spacing_t, got {d['spacing_alpha']} and "
+                             f"{value} (use kind 'skew')")
+        if value <= -1.0:
+            raise ValueError("spacing -1 merges all bumps into a plane (use kind 'flat')")
+        msg = no_touch_violation(value, value, 90.0, d.get("size_ratio", 1.0), square=True)
+        if msg:
+            raise ValueError(msg)
+        return value
+
+
+class SquareArray(Boundary):
+    kind = "square"
+    Parameters = SquareParameters
+
+    def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
+        p = self.params
+        return _array_rule(p.spacing_t, p.spacing_t, 90.0, p.size_ratio, quadrature)
+
+
+class SkewParameters(_BumpyParameters):
+    """General array of Fig 3.3: rows along t with gap Δ_t, second direction at α with gap Δ_α.
+
+    Δ = −1 closes the gaps along one direction into ridges (smooth along it);
+    α = 0 is admitted as the limit α → 0 with Δ_t = Δ_α (ridges along τ).
+    """
+
+    kind: Literal["skew"] = "skew"
+    angle_deg: float = Field(ge=0.0, le=90.0, description="array angle α in degrees, 0 <= α <= 90")
+    spacing_alpha: float = Field(ge=-1.0, description="Δ_α = s_α/d >= -1")
+    spacing_t: float = Field(ge=-1.0, description="Δ_t = s_t/d >= -1")
+
+    @field_validator("spacing_t")
+    @classmethod
+    def _no_touch(cls, value: float, info: ValidationInfo) -> float:
+        d = info.data
+        if "angle_deg" not in d or "spacing_alpha" not in d:
+            return value  # the other field's own error is reported
+        angle, sa = d["angle_deg"], d["spacing_alpha"]
+        if value <= -1.0 and sa <= -1.0:
+            raise ValueError("spacing_t = spacing_alpha = -1 merges all bumps into a plane (use kind 'flat')")
+        if angle == 0.0 and value != sa and value > -1.0 and sa > -1.0:
+            raise ValueError("angle_deg = 0 is admitted only as the limit with spacing_t = spacing_alpha "
+                             "(ridges along τ); the rows are otherwise collinear")
+        msg = no_touch_violation(value, sa, angle, d.get("size_ratio", 1.0))
+        if msg:
+            raise ValueError(msg)
+        return value
+
+
+class SkewArray(Boundary):
+    kind = "skew"
+    Parameters = SkewParameters
+
+    def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
+        p = self.params
+        return _array_rule(p.spacing_t, p.spacing_alpha, p.angle_deg, p.size_ratio, quadrature)

@@ -1,0 +1,37 @@
+"""Radial distribution at contact, g_0(ν), and G = ν g_0 (Section 2.2), as plugins.
+
+Registered in the ``granmodel.radial_distributions`` entry-point group.  Each
+works on floats, numpy arrays and CasADi symbols (derivatives come from CasADi).
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar
+
+
+class RadialDistribution(ABC):
+    """g_0(ν) with a packing limit ν_m at which it diverges (or 1 if it never does)."""
+
+    name: ClassVar[str]
+
+    def __init__(self, packing_limit: float = 0.65):
+        if not 0.0 < packing_limit < 1.0:
+            raise ValueError(f"packing_limit must lie in (0, 1), got {packing_limit}")
+        self.packing_limit = packing_limit
+
+    @abstractmethod
+    def g0(self, nu):
+        """Radial distribution function at contact."""
+
+    def G(self, nu):
+        """G(ν) = ν g_0(ν)."""
+        return nu * self.g0(nu)
+
+
+class LunSavage(RadialDistribution):
+    """g_0 = (1 − ν/ν_m)^(−5ν_m/2), so G = ν/(1 − ν/ν_m)^(5ν_m/2): the thesis's choice (Ch 5, 6)."""
+
+    name = "lun_savage"
+
+    def g0(self, nu):
+        return (1.0 - nu / self.packing_limit) ** (-2.5 * self.packing_limit)

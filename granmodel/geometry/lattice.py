@@ -1,0 +1,156 @@
+"""Regular arrays of hemispherical bumps (thesis Section 3.1 and 3.3).
+
+Lengths are in units of the bump diameter d.  The array is the 2-D Bravais
+lattice spanned by ``a = (1 + Δ_t) t`` and ``b = (1 + Δ_α)(cos α t + sin α τ)``
+(Fig 3.3).  Instead of the printed transform (3.12)–(3.15) and the lengths
+y1…y6 (3.39)–(3.46), the accessible area is built from the Voronoi cell of the
+lattice: a flow particle touching bump A at polar angle ξ has its centre above
+A's Voronoi cell exactly when it touches no neighbour first, so the length
+l(η) of (3.38) is the distance from A's centre to the cell boundary in the
+direction η.  ``docs/reconstructions.md`` compares the two constructions.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_TOL = 1e-12
+
+
+def gauss_reduce(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lagrange–Gauss reduction: a shortest basis (u, v), |u| <= |v|, |u·v| <= |u|²/2.
+
+    This is the role of the transform (3.12)–(3.15) (β, δ_min, δ_max).
+    """
+    u, v = np.asarray(a, float), np.asarray(b, float)
+    if u @ u > v @ v:
+        u, v = v, u
+    while True:
+        n = np.round((u @ v) / (u @ u))
+        v = v - n * u
+        if v @ v >= u @ u - _TOL:
+            return u, v
+        u, v = v, u
+
+
+def _clip(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Clip a convex polygon by the half-plane x·p <= |p|²/2 (Sutherland–Hodgman)."""
+    c = 0.5 * (p @ p)
+    out = []
+    n = len(poly)
+    for i in range(n):
+        cur, nxt = poly[i], poly[(i + 1) % n]
+        fc, fn = cur @ p - c, nxt @ p - c
+        if fc <= 0:
+            out.append(cur)
+        if fc * fn < 0:
+            out.append(cur + (nxt - cur) * fc / (fc - fn))
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class VoronoiCell:
+    """Voronoi cell of a lattice point: vertices (ccw) and the neighbour of each edge.
+
+    Edge k joins ``vertices[k]`` to ``vertices[k+1]`` and lies on the bisector of
+    the origin and ``neighbours[k]``; on it l(η) = |p|/(2 cos(η − η_p)) as in
+    (3.51)–(3.54).
+    """
+
+    vertices: np.ndarray
+    neighbours: np.ndarray
+
+    @property
+    def area(self) -> float:
+        """Shoelace area; equals the unit-cell area A* of (3.47)."""
+        x, y = self.vertices.T
+        return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+    @property
+    def vertex_radius(self) -> float:
+        """max l(η) of (3.60): the distance to the farthest vertex."""
+        return float(np.max(np.hypot(*self.vertices.T)))
+
+    def distance_to_boundary(self, eta: np.ndarray) -> np.ndarray:
+        """l(η): distance from the centre to the cell boundary along direction η."""
+        eta = np.asarray(eta, float)
+        d = np.stack([np.cos(eta), np.sin(eta)], axis=-1)
+        proj = d @ self.neighbours.T
+        half = 0.5 * np.sum(self.neighbours**2, axis=1)
+        with np.errstate(divide="ignore"):
+            cand = np.where(proj > _TOL, half / np.where(proj > _TOL, proj, 1.0), np.inf)
+        return cand.min(axis=-1)
+
+
+@dataclass(frozen=True)
+class BumpLattice:
+    """Lattice of bump centres in units of d, with ``a`` along t."""
+
+    a: np.ndarray
+    b: np.ndarray
+
+    @classmethod
+    def from_spacings(cls, spacing_t: float, spacing_alpha: float, angle_rad: float) -> "BumpLattice":
+        """Lattice of Fig 3.3 from Δ_t, Δ_α and α."""
+        a = np.array([1.0 + spacing_t, 0.0])
+        b = (1.0 + spacing_alpha) * np.array([np.cos(angle_rad), np.sin(angle_rad)])
+        return cls(a, b)
+
+    @property
+    def cell_area(self) -> float:
+        """|a × b|: flat area per bump, A* of (3.47)."""
+        return abs(float(self.a[0] * self.b[1] - self.a[1] * self.b[0]))
+
+    @property
+    def is_degenerate(self) -> bool:
+        """True when the bumps merge into ridges (zero cell area)."""
+        return self.cell_area < 1e-12
+
+    def voronoi_cell(self) -> VoronoiCell:
+        """Nearest-neighbour construction of the cell of the bump at the origin."""
+        if self.is_degenerate:
+            raise ValueError("degenerate lattice (ridges) has no bounded Voronoi cell")
+        u, v = gauss_reduce(self.a, self.b)
+        big = 4.0 * (np.linalg.norm(u) + np.linalg.norm(v))
+        poly = big * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+        pts = [i * u + j * v for i in range(-2, 3) for j in range(-2, 3) if (i, j) != (0, 0)]
+        for p in sorted(pts, key=lambda p: p @ p):
+            poly = _clip(poly, p)
+        # drop duplicate vertices produced when a bisector passes through a vertex
+        keep = [poly[0]]
+        for q in poly[1:]:
+            if np.linalg.norm(q - keep[-1]) > 1e-10:
+                keep.append(q)
+        if np.linalg.norm(keep[-1] - keep[0]) < 1e-10:
+            keep.pop()
+        verts = np.array(keep)
+        neigh = []
+        for k in range(len(verts)):
+            mid = 0.5 * (verts[k] + verts[(k + 1) % len(verts)])
+            best = min(pts, key=lambda p: abs(mid @ p - 0.5 * (p @ p)) + 1e-9 * (p @ p))
+            neigh.append(best)
+        return VoronoiCell(verts, np.array(neigh))
+
+
+def no_touch_radius(size_ratio: float) -> float:
+    """l_max of (3.59) in units of d: a flow particle centred farther out reaches the flat base."""
+    return 0.5 * np.sqrt((1.0 + size_ratio) ** 2 - size_ratio**2)
+
+
+def ridge_geometry(spacing_t: float, spacing_alpha: float, angle_rad: float) -> tuple[np.ndarray, float]:
+    """Ridge direction (unit, in the t–τ plane) and perpendicular ridge spacing (units of d).
+
+    Arises when Δ_α = −1 (ridges along the α direction, spaced (1+Δ_t) sin α),
+    when Δ_t = −1 (ridges along t, spaced (1+Δ_α) sin α), or in the limit α → 0 with
+    Δ_t = Δ_α (ridges along τ spaced 1+Δ_t, the "humps parallel to τ" of Section 5.2).
+    """
+    if spacing_alpha <= -1.0 + _TOL and spacing_t <= -1.0 + _TOL:
+        raise ValueError("both spacings are -1: the bumps fill the plane; use kind 'flat'")
+    if spacing_alpha <= -1.0 + _TOL:
+        return np.array([np.cos(angle_rad), np.sin(angle_rad)]), (1.0 + spacing_t) * np.sin(angle_rad)
+    if spacing_t <= -1.0 + _TOL:
+        return np.array([1.0, 0.0]), (1.0 + spacing_alpha) * np.sin(angle_rad)
+    if angle_rad < _TOL and abs(spacing_t - spacing_alpha) < _TOL:
+        return np.array([0.0, 1.0]), 1.0 + spacing_t
+    raise ValueError("lattice is not degenerate")

@@ -1,0 +1,145 @@
+"""Chapter 5: isotropic, nearly elastic bed over a vibrating boundary, exact free surface.
+
+In the mass coordinate m = ∫_0^z ν dz' (x = m/m_t ∈ [0, 1]) the normal momentum
+balance (5.1) integrates to P_nn = m_t − m with P_nn = 0 at the top (5.17), so the
+free surface sits exactly at x = 1 and the fields stay smooth up to it.  The
+unknowns are w = T^{1/2} and the flux q = Q_3ii of tr K; ν is algebraic.
+
+    algebraic   p(ν, w²) = m_t (1 − x)                     (5.1)–(5.3), (2.41)
+    dw/dx = −m_t q / (2 w ν κ(ν, w²))                       (5.6): q = −κ dT/dz
+    dq/dx =  m_t Γ_ii(ν, w²) / ν                            (5.4)–(5.5)
+    base:   shear-free slip M_t = M_τ = 0 → (u_t, u_τ)      (5.11)–(5.12)
+            νχ from M_n = P_nn(0) = m_t                      (5.13)
+            ½ q(0) = M·v + F_ii − D_ii                       (3.3) (printed (5.14) corrected)
+    top:    q(1) = 0                                          (5.20)
+
+The base conditions are those of Chapter 3 with the boundary's collision rule
+(see granmodel.boundaries.transfer); the factors (1+e_w)(1+r)²/A* cancel between
+M and F, D once χ is eliminated, leaving
+
+    q(0) = √2 m_t [f − (1 − e_w) d] / B_n,
+    f = 2 Σ W s k·β·k,  d = Σ W s³,  B_n = Σ W k_n [√π/2 (T + k·β·k) − √2 s u·k].
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import pi, sqrt
+
+import casadi as ca
+import numpy as np
+
+from granmodel.boundaries import transfer
+from granmodel.closures.base import IsotropicClosure
+from granmodel.geometry.quadrature import CollisionRule
+
+BETA_INDEX = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+
+
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Order of the numeric parameter vector fed to the compiled problem."""
+
+    n_nodes: int
+
+    @property
+    def size(self) -> int:
+        return 3 + 6 + 4 * self.n_nodes + 3
+
+    def pack(self, mass_holdup: float, e: float, e_w: float, beta: np.ndarray, rule: CollisionRule,
+             projector: np.ndarray) -> np.ndarray:
+        rule = rule.padded(self.n_nodes)
+        return np.concatenate([
+            [mass_holdup, e, e_w],
+            [beta[i, j] for i, j in BETA_INDEX],
+            rule.directions.ravel(), rule.weights,
+            [projector[0, 0], projector[1, 1], projector[0, 1]],
+        ])
+
+    def unpack(self, p):
+        """Symbolic views: m_t, e, e_w, β (3×3), rule (K, W), tangential projector Π (2×2)."""
+        n = self.n_nodes
+        m_t, e, e_w = p[0], p[1], p[2]
+        b = p[3:9]
+        beta = ca.vertcat(
+            ca.horzcat(b[0], b[3], b[4]), ca.horzcat(b[3], b[1], b[5]), ca.horzcat(b[4], b[5], b[2])
+        )
+        K = ca.reshape(p[9:9 + 3 * n], 3, n).T
+        W = p[9 + 3 * n:9 + 4 * n]
+        q = p[9 + 4 * n:]
+        proj = ca.vertcat(ca.horzcat(q[0], q[2]), ca.horzcat(q[2], q[1]))
+        return m_t, e, e_w, beta, (K, W), proj
+
+
+class IsotropicFreeSurface:
+    """Equations of the Chapter 5 problem for a given closure and boundary class."""
+
+    n_states = 2  # w, q
+    n_algebraic = 1  # λ = logit(ν/ν_m)
+    state_names = ("w", "q")
+
+    def __init__(self, closure: IsotropicClosure, boundary_cls, layout: ParameterLayout):
+        self.closure = closure
+        self.boundary_cls = boundary_cls
+        self.layout = layout
+
+    # --- fields -------------------------------------------------------------------------
+    def nu(self, lam):
+        """ν = ν_m / (1 + e^{−λ}) keeps 0 < ν < ν_m for every real λ."""
+        return self.closure.packing_limit / (1.0 + ca.exp(-lam))
+
+    def rhs(self, x, y, lam, p):
+        m_t, e = p[0], p[1]
+        w, q = y[0], y[1]
+        nu = self.nu(lam)
+        T = w**2
+        dw = -m_t * q / (2.0 * w * nu * self.closure.conductivity(nu, T, e))
+        dq = m_t * self.closure.dissipation(nu, T, e) / nu
+        return ca.vertcat(dw, dq)
+
+    def algebraic(self, x, y, lam, p):
+        """log form of p(ν, T) = m_t(1 − x): well scaled down to the free surface."""
+        m_t, e = p[0], p[1]
+        nu = self.nu(lam)
+        return ca.log(self.closure.pressure(nu, y[0] ** 2, e)) - ca.log(m_t * (1.0 - x))
+
+    # --- boundary -----------------------------------------------------------------------
+    def base_state(self, w0, p):
+        """Slip u (5.11)–(5.12), required q(0) and the rates at the base, for w(0) = w0."""
+        m_t, e, e_w, beta, rule, proj = self.layout.unpack(p)
+        T0 = w0**2
+        K, c, s, _ = transfer.rule_sums(rule, T0, beta)
+        W = rule[1]
+        Kt = K[:, 0:2]
+        # M_t = M_τ = 0:  Σ W s k_a (k·u) u_b = √π/(2√2) Σ W k_a (T + c),  a, b ∈ {t, τ}
+        J = ca.mtimes(Kt.T, Kt * (W * s))
+        rhs = sqrt(pi) / (2.0 * sqrt(2.0)) * ca.mtimes(Kt.T, W * (T0 + c))
+        J_reg = ca.mtimes(proj, ca.mtimes(J, proj)) + (ca.DM.eye(2) - proj)
+        u_tan = ca.solve(J_reg, ca.mtimes(proj, rhs))
+        u = ca.vertcat(u_tan, 0.0)
+        unit = self.boundary_cls.transfer_rates(rule, 1.0, T0, beta, -u, e_w)
+        nu_chi = m_t / unit.M[2]  # (5.13)
+        M, F, D = nu_chi * unit.M, nu_chi * unit.F, nu_chi * unit.D
+        energy = ca.dot(M, -u) + ca.trace(F) - ca.trace(D)  # (3.3)
+        return {"u": u, "q0": 2.0 * energy, "M": M, "F": F, "D": D, "nu_chi": nu_chi}
+
+    def boundary_residual(self, y0, y1, p):
+        base = self.base_state(y0[0], p)
+        return y0[1] - base["q0"], y1[1]
+
+    # --- numeric helpers (numpy) --------------------------------------------------------
+    def nu_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
+        """Invert p(ν, T) = pressure for ν ∈ [0, ν_m) by bisection on log p (vectorised)."""
+        pressure = np.asarray(pressure, float)
+        T = np.broadcast_to(np.asarray(T, float), pressure.shape)
+        lo = np.zeros_like(pressure)
+        hi = np.full_like(pressure, self.closure.packing_limit)
+        positive = pressure > 0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            val = self.closure.pressure(mid, T, e)
+            above = val > pressure
+            hi = np.where(above, mid, hi)
+            lo = np.where(above, lo, mid)
+            if np.all(hi - lo <= 1e-16 * np.maximum(hi, 1e-300)):
+                break
+        return np.where(positive, 0.5 * (lo + hi), 0.0)

@@ -1,0 +1,125 @@
+"""Profiles, summary quantities and conservation checks of a solved Chapter 5 problem."""
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import simpson
+from scipy.optimize import brentq
+
+MASS_FRACTION_HEIGHT = 0.99  # β: height below which 99 % of m_t lies (Fig 5.1 dots)
+PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
+_GL = np.polynomial.legendre.leggauss(16)
+
+
+class IsotropicOutputs:
+    """Evaluate a collocation solution X of IsotropicFreeSurface at any mass fraction x."""
+
+    def __init__(self, model, compiled, X, p, base: dict):
+        self.model, self.compiled, self.X, self.p = model, compiled, X, p
+        self.m_t, self.e = float(p[0]), float(p[1])
+        self.base = base
+
+    def fields(self, x):
+        """w, q, ν at mass fractions x (ν by inverting p(ν, w²) = m_t(1 − x))."""
+        y = self.compiled.state_polynomial(self.X, x)
+        w, q = y[:, 0], y[:, 1]
+        nu = self.model.nu_from_pressure(self.m_t * (1.0 - np.asarray(x)), w**2, self.e)
+        return w, q, nu
+
+    def _h(self, x):
+        """h = m_t(1 − x)/ν = T(1 + 4G): dz/dx = h/(1 − x)."""
+        w, _, nu = self.fields(x)
+        T = w**2
+        pressure = self.model.closure.pressure(nu, T, self.e)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(nu > 0, pressure / np.where(nu > 0, nu, 1.0), T)
+
+    def height(self, x):
+        """z(x) = ∫_0^x h/(1−x') dx', with the log singularity at x = 1 subtracted analytically."""
+        x = np.atleast_1d(np.asarray(x, float))
+        h_top = float(self._h(np.array([1.0]))[0])
+        g, wgl = _GL
+
+        def smooth_integral(a, b):
+            nodes = 0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]
+            vals = (self._h(nodes.ravel()).reshape(nodes.shape) - h_top) / (1.0 - nodes)
+            return 0.5 * (b - a) * (vals @ wgl)
+
+        mesh = self.compiled.mesh
+        cumulative = np.concatenate([[0.0], np.cumsum(smooth_integral(mesh[:-1], mesh[1:]))])
+        i = np.clip(np.searchsorted(mesh, x, side="right") - 1, 0, len(mesh) - 2)
+        partial = smooth_integral(mesh[i], x)
+        with np.errstate(divide="ignore"):
+            return cumulative[i] + partial - h_top * np.log1p(-x)
+
+    def _dense_x(self, per_interval: int = 12) -> np.ndarray:
+        mesh = self.compiled.mesh
+        pts = [np.linspace(mesh[i], mesh[i + 1], per_interval, endpoint=False) for i in range(len(mesh) - 1)]
+        x = np.concatenate(pts + [[1.0]])
+        return x[x <= PROFILE_TOP]
+
+    def density_slope(self, x):
+        """dν/dx from differentiating p(ν, T) = m_t(1 − x), with dT/dx = −m_t q/(νκ) (5.6)."""
+        w, q, nu = self.fields(x)
+        T = w**2
+        closure, h = self.model.closure, 1e-30
+        p_nu = np.imag(closure.pressure(nu + 1j * h, T, self.e)) / h  # complex step: exact
+        p_T = closure.pressure(nu, T, self.e) / T
+        dT = -self.m_t * q / (nu * closure.conductivity(nu, T, self.e))
+        return (-self.m_t - p_T * dT) / p_nu
+
+    def density_peak(self) -> float:
+        """Mass fraction of the maximum of ν: root of dν/dx (x = 0 if ν decreases from the base)."""
+        x = self._dense_x(24)
+        slope = self.density_slope(x)
+        down = np.nonzero((slope[:-1] > 0) & (slope[1:] <= 0))[0]
+        if len(down) == 0:
+            return 0.0
+        nu = self.fields(x)[2]
+        k = max(down, key=lambda i: nu[i])
+        return float(brentq(lambda s: self.density_slope(np.array([s]))[0], x[k], x[k + 1], xtol=1e-15))
+
+    def summary(self) -> dict:
+        w, q, nu = self.fields(np.array([0.0, 1.0]))
+        x_peak = self.density_peak()
+        nu_max = float(self.fields(np.array([x_peak]))[2][0])
+        z = self.height(np.array([x_peak, MASS_FRACTION_HEIGHT]))
+        u = np.asarray(self.base["u"]).ravel()
+        return {
+            "T_sqrt_base": float(w[0]), "T_sqrt_top": float(w[1]),
+            "T_base": float(w[0] ** 2), "T_top": float(w[1] ** 2),
+            "nu_base": float(nu[0]), "nu_max": nu_max,
+            "beta_d": float(z[0]), "beta": float(z[1]),
+            "u_t": float(u[0]), "u_tau": float(u[1]),
+            "slip": float(np.hypot(u[0], u[1])),
+            "slip_direction_deg": float(np.degrees(np.arctan2(u[1], u[0]))) if np.hypot(u[0], u[1]) > 0 else 0.0,
+            "q_base": float(q[0]),
+        }
+
+    def profiles(self) -> dict:
+        x = self._dense_x()
+        w, q, nu = self.fields(x)
+        u = np.asarray(self.base["u"]).ravel()
+        return {
+            "z": self.height(x), "m": self.m_t * x, "nu": nu, "T": w**2, "T_sqrt": w, "q": q,
+            "u_t": np.full_like(x, u[0]), "u_tau": np.full_like(x, u[1]),
+        }
+
+    def identities(self, profiles: dict) -> dict:
+        """Relative residuals of the conservation identities (should sit at solver/quadrature accuracy)."""
+        w0, _, nu0 = self.fields(np.array([0.0]))
+        p0 = float(self.model.closure.pressure(nu0, w0**2, self.e)[0])
+        mass = simpson(profiles["nu"], x=profiles["z"])
+        g, wgl = _GL
+        mesh = self.compiled.mesh
+        a, b = mesh[:-1], mesh[1:]
+        nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
+        wn, _, nun = self.fields(nodes)
+        diss = self.m_t * self.model.closure.dissipation(nun, wn**2, self.e) / nun
+        weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
+        total_dissipation = -float(weights @ diss)
+        q0 = float(self.fields(np.array([0.0]))[1][0])
+        return {
+            "base_normal_stress": abs(p0 - self.m_t) / self.m_t,  # P_nn(0) = m_t
+            "mass_integral": abs(mass - profiles["m"][-1]) / self.m_t,  # ∫ν dz = m
+            "energy_balance": abs(q0 - total_dissipation) / max(abs(q0), 1e-300),  # q(0) = ∫ −Γ dz
+        }

@@ -1,0 +1,57 @@
+"""Plugin registries read from Python entry points (built-ins register the same way).
+
+Groups: ``granmodel.closures``, ``granmodel.boundaries``,
+``granmodel.radial_distributions``.  Lookups are lazy; an unknown name raises
+:class:`UnknownPluginError` listing what is registered.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from importlib.metadata import entry_points
+
+
+class UnknownPluginError(KeyError):
+    """A name that no installed plugin registers."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class Registry(Mapping):
+    """Mapping name → plugin class for one entry-point group."""
+
+    def __init__(self, group: str, what: str):
+        self.group, self.what = group, what
+        self._loaded: dict[str, type] = {}
+
+    def _points(self):
+        return {ep.name: ep for ep in entry_points(group=self.group)}
+
+    def __getitem__(self, name: str) -> type:
+        if name not in self._loaded:
+            points = self._points()
+            if name not in points:
+                raise UnknownPluginError(
+                    f"unknown {self.what} '{name}'; registered: {', '.join(sorted(points)) or 'none'}"
+                )
+            self._loaded[name] = points[name].load()
+        return self._loaded[name]
+
+    def __iter__(self):
+        return iter(sorted(self._points()))
+
+    def __len__(self) -> int:
+        return len(self._points())
+
+    def describe(self) -> dict[str, str]:
+        """name → first line of the plugin's docstring, and where it comes from."""
+        out = {}
+        for name, ep in sorted(self._points().items()):
+            doc = (self[name].__doc__ or "").strip().splitlines()
+            out[name] = f"{doc[0] if doc else ''}  [{ep.value}]"
+        return out
+
+
+closures = Registry("granmodel.closures", "closure")
+boundaries = Registry("granmodel.boundaries", "boundary kind")
+radial_distributions = Registry("granmodel.radial_distributions", "radial distribution")

@@ -1,0 +1,217 @@
+"""Simulation: compose a Problem into closure, boundary, model and compiled solver; solve it.
+
+Compiled collocation problems are cached by structure (closure, boundary class,
+mesh, quadrature size), so problems that differ only in numbers (θ, E, m_t,
+e, e_w, spacings, r, …) reuse one CasADi build and are warm-started.
+"""
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import brentq
+
+from granmodel import registry
+from granmodel.closures.base import IsotropicClosure
+from granmodel.models.isotropic_free_surface import IsotropicFreeSurface, ParameterLayout
+from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT, IsotropicOutputs
+from granmodel.parameters.problem import Problem
+from granmodel.solvers.collocation import CollocationProblem
+from granmodel.solvers.newton import solve_newton
+from granmodel.solvers.solution import Solution, SolverReport
+
+
+class NoSteadyStateError(ValueError):
+    """The inputs admit no steady thermalised state (e.g. no dissipation anywhere)."""
+
+
+def max_rule_size(quadrature) -> int:
+    """Fixed number of quadrature nodes for every boundary (hexagonal cells: 6 edges × 2 halves)."""
+    return max(12 * quadrature.n_edge * quadrature.n_xi, quadrature.n_psi, 1)
+
+
+@lru_cache(maxsize=32)
+def _compiled(closure_name, radial_name, packing_limit, boundary_kind, n_intervals, degree, grading, n_nodes):
+    radial = registry.radial_distributions[radial_name](packing_limit)
+    closure = registry.closures[closure_name](radial)
+    if not isinstance(closure, IsotropicClosure):
+        raise NotImplementedError(
+            f"closure '{closure_name}' is not isotropic; only the isotropic free-surface model (Chapter 5) exists yet"
+        )
+    model = IsotropicFreeSurface(closure, registry.boundaries[boundary_kind], ParameterLayout(n_nodes))
+    compiled = CollocationProblem(model, n_intervals, degree, grading)
+    w0 = ca.SX.sym("w0")
+    p = ca.SX.sym("p", model.layout.size)
+    base = model.base_state(w0, p)
+    base_fn = ca.Function("base", [w0, p], [base["u"], base["q0"], base["M"], base["F"], base["D"]])
+    return model, compiled, base_fn
+
+
+class Simulation:
+    """Solve one :class:`Problem`; ``solve(warm_start=…)`` reuses a previous solution."""
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        spec, opts = problem.closure, problem.solver
+        self.boundary = registry.boundaries[problem.boundary.kind](problem.boundary)
+        self.rule = self.boundary.collision_rule(opts.quadrature)
+        self.n_nodes = max_rule_size(opts.quadrature)
+        key = (spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind)
+        self.model, self.compiled, self.base_fn = _compiled(*key, opts.mesh_intervals, opts.degree,
+                                                            opts.mesh_grading, self.n_nodes)
+        self._coarse_key = key + (max(opts.mesh_intervals // 2, 4), opts.degree, opts.mesh_grading, self.n_nodes)
+        self.beta = problem.beta()
+        _, self.projector = self.rule.tangential_rank()
+        self.p = self.model.layout.pack(problem.bed.mass_holdup, problem.particles.restitution,
+                                        self.boundary.restitution, self.beta, self.rule, self.projector)
+
+    # --- degenerate inputs ------------------------------------------------------------------
+    def energy_input_capacity(self) -> float:
+        """Σ W k·β·k: zero iff no collision can receive energy from the vibration (F_ii ≡ 0)."""
+        K, W = self.rule.directions, self.rule.weights
+        return float(W @ np.einsum("qi,ij,qj->q", K, self.beta, K))
+
+    def _compact_bed(self, reason: str, t0: float) -> Solution:
+        nu_m = self.model.closure.packing_limit
+        m_t = self.problem.bed.mass_holdup
+        height = m_t / nu_m
+        z = np.linspace(0.0, height, 50)
+        summary = {
+            "T_sqrt_base": 0.0, "T_sqrt_top": 0.0, "T_base": 0.0, "T_top": 0.0,
+            "nu_base": nu_m, "nu_max": nu_m, "beta_d": 0.0, "beta": MASS_FRACTION_HEIGHT * height,
+            "u_t": 0.0, "u_tau": 0.0, "slip": 0.0, "slip_direction_deg": 0.0, "q_base": 0.0,
+            "converged": True, "state": "compact",
+        }
+        profiles = {"z": z, "m": nu_m * z, "nu": np.full_like(z, nu_m), "T": np.zeros_like(z),
+                    "T_sqrt": np.zeros_like(z), "q": np.zeros_like(z),
+                    "u_t": np.zeros_like(z), "u_tau": np.zeros_like(z)}
+        report = SolverReport(True, 0, 0.0, 0, 0, 0, "compact-bed", time.perf_counter() - t0,
+                              message=reason, error_estimate=0.0)
+        return Solution(self.problem, summary, profiles, report, flags=["compact_unthermalized", reason])
+
+    # --- initial guess ---------------------------------------------------------------------
+    def _dissipation_profile(self, x, w):
+        e, m_t = self.problem.particles.restitution, self.problem.bed.mass_holdup
+        nu = self.model.nu_from_pressure(m_t * (1.0 - x), w**2, e)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rate = np.where(nu > 0, -m_t * self.model.closure.dissipation(nu, w**2, e) / np.where(nu > 0, nu, 1), 0)
+        return nu, rate
+
+    def initial_guess(self) -> np.ndarray:
+        """Isothermal bed whose total dissipation matches the base supply; q from dq/dx."""
+        xs = np.linspace(0.0, 1.0, 2001)
+
+        def mismatch(logw):
+            w = np.exp(logw)
+            _, rate = self._dissipation_profile(xs, np.full_like(xs, w))
+            supply = float(self.base_fn(w, self.p)[1])
+            return np.log(max(supply, 1e-300)) - np.log(max(np.trapezoid(rate, xs), 1e-300))
+
+        grid = np.linspace(np.log(1e-3), np.log(1e3), 61)
+        vals = np.array([mismatch(g) for g in grid])
+        sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
+        logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
+        w = np.exp(logw)
+        _, rate = self._dissipation_profile(xs, np.full_like(xs, w))
+        q_of_x = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(xs))])
+        q_of_x = q_of_x[-1] - q_of_x
+        return self._pack_profile(self.compiled, lambda x: np.full_like(x, w), lambda x: np.interp(x, xs, q_of_x))
+
+    def _pack_profile(self, compiled, w_of_x, q_of_x) -> np.ndarray:
+        e, m_t = self.problem.particles.restitution, self.problem.bed.mass_holdup
+        nu_m = self.model.closure.packing_limit
+        xn, xc = compiled.mesh, compiled.collocation_x()
+        nodes = np.stack([w_of_x(xn), q_of_x(xn)], axis=1)
+        wc, qc = w_of_x(xc.ravel()), q_of_x(xc.ravel())
+        nu = self.model.nu_from_pressure(m_t * (1.0 - xc.ravel()), wc**2, e)
+        nu = np.clip(nu, 1e-300, nu_m * (1 - 1e-15))
+        lam = np.log(nu) - np.log(nu_m - nu)
+        states = np.stack([wc, qc], axis=1).reshape(xc.shape + (2,))
+        return compiled.pack(nodes, states, lam.reshape(xc.shape + (1,)))
+
+    # --- solve -------------------------------------------------------------------------------
+    def solve(self, warm_start: Solution | None = None) -> Solution:
+        t0 = time.perf_counter()
+        e, e_w = self.problem.particles.restitution, self.boundary.restitution
+        if self.energy_input_capacity() <= 1e-14 * (1.0 + np.trace(self.beta)):
+            return self._compact_bed("no energy input: the vibration has no component along any "
+                                     "collision normal of this boundary (F_ii = 0)", t0)
+        if e == 1.0 and e_w == 1.0:
+            raise NoSteadyStateError("particles.restitution = boundary.restitution = 1: nothing dissipates the "
+                                     "energy supplied by the vibration, so no steady state exists")
+        opts = self.problem.solver
+        compatible = warm_start is not None and warm_start.state is not None and \
+            len(warm_start.state) == self.compiled.n_unknowns
+        x0 = warm_start.state if compatible else self.initial_guess()
+        result = solve_newton(self.compiled, x0, self.p, opts.tolerance, opts.max_iterations, fast=compatible)
+        if not result.converged and compatible:
+            result = solve_newton(self.compiled, self.initial_guess(), self.p, opts.tolerance, opts.max_iterations,
+                                  fast=False)
+        return self._package(result, t0)
+
+    def _outputs(self, compiled, X):
+        u, q0, M, F, D = self.base_fn(compiled.unpack(X)["nodes"][0, 0], self.p)
+        base = {"u": np.asarray(u).ravel(), "q0": float(q0), "M": np.asarray(M).ravel(),
+                "F": np.asarray(F), "D": np.asarray(D)}
+        return IsotropicOutputs(self.model, compiled, X, self.p, base)
+
+    def _package(self, result, t0) -> Solution:
+        flags = []
+        X = result.x.copy()
+        nodes = self.compiled.unpack(X)["nodes"]
+        if result.converged and not (np.all(nodes[:, 0] > 0) or np.all(nodes[:, 0] < 0)):
+            result.converged, result.message = False, "w = T^1/2 changes sign: not a physical solution"
+        if np.all(nodes[:, 0] < 0):  # the equations are even in w
+            X = self.compiled.pack(*(lambda u: (u["nodes"] * [-1, 1], u["states"] * [-1, 1], u["algebraic"]))(
+                self.compiled.unpack(X)))
+        out = self._outputs(self.compiled, X)
+        summary, profiles = out.summary(), out.profiles()
+        r = np.asarray(self.compiled.residual(X, self.p)).ravel()
+        top_q = float(self.compiled.unpack(X)["nodes"][-1, 1])
+        report = SolverReport(
+            converged=bool(result.converged), iterations=result.iterations, residual=float(np.max(np.abs(r))),
+            mesh_points=self.compiled.n_intervals * self.compiled.degree + self.compiled.n_intervals + 1,
+            mesh_intervals=self.compiled.n_intervals, degree=self.compiled.degree, method=result.method,
+            wall_time_s=0.0, message=result.message,
+            boundary_residuals={
+                "energy_base": abs(float(r[0])),  # ½q(0) − (M·v + F_ii − D_ii), (3.3)
+                "flux_top": abs(top_q),  # q(1) = 0, (5.20)
+                "slip_t": abs(float(out.base["M"][0])) / self.problem.bed.mass_holdup,  # M_t = S_nt = 0
+                "slip_tau": abs(float(out.base["M"][1])) / self.problem.bed.mass_holdup,
+            },
+            identities=out.identities(profiles),
+        )
+        if self.rule.tangential_rank()[0] < 2:
+            flags.append("slip_partly_indeterminate: the wall transmits no tangential momentum along "
+                         "a direction; the slip there is reported as 0")
+        if result.converged and self.problem.solver.error_estimate:
+            report.error_estimate = self._error_estimate(X, summary)
+        summary["converged"] = report.converged
+        summary["state"] = "thermalized"
+        report.wall_time_s = time.perf_counter() - t0
+        if not report.converged:
+            flags.append(f"not converged: {result.message}")
+        return Solution(self.problem, summary, profiles, report, flags, state=X)
+
+    def _error_estimate(self, X, summary) -> float:
+        """Max relative change of the summary on a mesh with half the intervals."""
+        _, coarse, _ = _compiled(*self._coarse_key)
+        poly = lambda x, k: self.compiled.state_polynomial(X, x)[:, k]
+        x0 = self._pack_profile(coarse, lambda x: poly(x, 0), lambda x: poly(x, 1))
+        opts = self.problem.solver
+        res = solve_newton(coarse, x0, self.p, opts.tolerance, opts.max_iterations)
+        if not res.converged:
+            return float("inf")
+        other = self._outputs(coarse, res.x).summary()
+        keys = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau"]
+        scale = max(abs(summary["u_t"]), abs(summary["u_tau"]), 1e-12)
+        errs = [abs(summary[k] - other[k]) / (scale if k.startswith("u_") else max(abs(summary[k]), 1e-12))
+                for k in keys]
+        return float(max(errs))
+
+
+def solve(problem: Problem, warm_start: Solution | None = None) -> Solution:
+    """Solve ``problem`` (convenience wrapper around :class:`Simulation`)."""
+    return Simulation(problem).solve(warm_start)

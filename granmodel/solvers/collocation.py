@@ -1,0 +1,145 @@
+"""Gauss–Legendre collocation of a semi-explicit DAE boundary-value problem, built once in CasADi.
+
+A model supplies ``rhs(x, y, a, p)``, ``algebraic(x, y, a, p)`` and
+``boundary_residual(y(0), y(1), p)`` → (base, top) residuals on x ∈ [0, 1].  The discretisation has the
+differential states at the mesh nodes and at d Legendre points per interval and
+the algebraic unknowns at the Legendre points only (never at the free surface
+x = 1, where ν = 0).  Unknowns and equations are interleaved interval by
+interval, so the Jacobian is block-banded.  Parameters are CasADi symbols: one
+build serves every parameter value of a sweep.
+"""
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+
+def legendre_tableau(degree: int):
+    """Collocation points τ_1..τ_d, derivative matrix C[k, j] = ℓ_k'(τ_j) and end weights ℓ_k(1)."""
+    tau = np.append(0.0, ca.collocation_points(degree, "legendre"))
+    C = np.zeros((degree + 1, degree + 1))
+    D = np.zeros(degree + 1)
+    for k in range(degree + 1):
+        coeff = np.poly1d([1.0])
+        for r in range(degree + 1):
+            if r != k:
+                coeff *= np.poly1d([1.0, -tau[r]]) / (tau[k] - tau[r])
+        D[k] = coeff(1.0)
+        deriv = np.polyder(coeff)
+        C[k] = deriv(tau)
+    return tau, C, D
+
+
+def mass_mesh(n_intervals: int, grading: float = 2.0) -> np.ndarray:
+    """Nodes x = 1 − (1 − s)^g on [0, 1], s uniform: geometric-like refinement toward the free surface.
+
+    The dense-to-dilute transition of a cold top occupies a mass fraction of order
+    T_top ν_m / m_t, so the last intervals must be small (width N^(−g)).
+    """
+    s = np.linspace(0.0, 1.0, n_intervals + 1)
+    return 1.0 - (1.0 - s) ** grading
+
+
+class CollocationProblem:
+    """The discretised BVP R(X; p) = 0 with its exact sparse Jacobian."""
+
+    def __init__(self, model, n_intervals: int, degree: int, grading: float = 2.0):
+        t0 = time.perf_counter()
+        self.model, self.n_intervals, self.degree = model, n_intervals, degree
+        self.mesh = mass_mesh(n_intervals, grading)
+        self.tau, C, D = legendre_tableau(degree)
+        ns, na = model.n_states, model.n_algebraic
+        p = ca.SX.sym("p", model.layout.size)
+        blocks, eqs = [], []
+        y_start = ca.SX.sym("y0", ns)
+        blocks.append(y_start)
+        y_first = y_start
+        eqs.append(None)  # base conditions go first; filled once y(1) exists
+        for i in range(n_intervals):
+            h = self.mesh[i + 1] - self.mesh[i]
+            ys, ass = [y_start], []
+            for j in range(1, degree + 1):
+                yj = ca.SX.sym(f"y_{i}_{j}", ns)
+                aj = ca.SX.sym(f"a_{i}_{j}", na)
+                blocks += [yj, aj]
+                ys.append(yj)
+                ass.append(aj)
+            for j in range(1, degree + 1):
+                xj = self.mesh[i] + h * self.tau[j]
+                slope = sum(C[k, j] * ys[k] for k in range(degree + 1))
+                eqs.append(slope - h * model.rhs(xj, ys[j], ass[j - 1], p))
+                eqs.append(model.algebraic(xj, ys[j], ass[j - 1], p))
+            y_end = sum(D[k] * ys[k] for k in range(degree + 1))
+            y_start = ca.SX.sym(f"y{i + 1}", ns)
+            blocks.append(y_start)
+            eqs.append(y_start - y_end)
+        base, top = model.boundary_residual(y_first, y_start, p)
+        eqs[0] = base
+        eqs.append(top)
+        X = ca.vertcat(*blocks)
+        R = ca.vertcat(*eqs)
+        self.n_unknowns = X.shape[0]
+        if R.shape[0] != self.n_unknowns:
+            raise RuntimeError(f"{R.shape[0]} equations for {self.n_unknowns} unknowns")
+        self.residual = ca.Function("residual", [X, p], [R])
+        J = ca.jacobian(R, X)
+        self.residual_jacobian = ca.Function("residual_jacobian", [X, p], [R, J])
+        self.jacobian_nnz = J.nnz()
+        self._X, self._R, self._p = X, R, p
+        self._rootfinder = None
+        self.build_time = time.perf_counter() - t0
+
+    # --- layout ------------------------------------------------------------------------
+    @property
+    def _stride(self) -> int:
+        return self.model.n_states + self.degree * (self.model.n_states + self.model.n_algebraic)
+
+    def unpack(self, X: np.ndarray) -> dict:
+        """Node states (N+1, ns), collocation states (N, d, ns) and algebraics (N, d, na)."""
+        ns, na, d, N = self.model.n_states, self.model.n_algebraic, self.degree, self.n_intervals
+        X = np.asarray(X, float).ravel()
+        body = X[: N * self._stride].reshape(N, self._stride)
+        nodes = np.vstack([body[:, :ns], X[N * self._stride:][None, :]])
+        inner = body[:, ns:].reshape(N, d, ns + na)
+        return {"nodes": nodes, "states": inner[:, :, :ns], "algebraic": inner[:, :, ns:]}
+
+    def pack(self, nodes: np.ndarray, states: np.ndarray, algebraic: np.ndarray) -> np.ndarray:
+        N = self.n_intervals
+        inner = np.concatenate([states, algebraic], axis=2).reshape(N, -1)
+        body = np.hstack([nodes[:-1], inner])
+        return np.concatenate([body.ravel(), nodes[-1]])
+
+    def collocation_x(self) -> np.ndarray:
+        """x of the Legendre points, shape (N, d)."""
+        h = np.diff(self.mesh)
+        return self.mesh[:-1, None] + h[:, None] * self.tau[None, 1:]
+
+    def state_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Differential states at arbitrary x ∈ [0, 1] from the collocation polynomials."""
+        u = self.unpack(X)
+        x = np.clip(np.asarray(x, float), 0.0, 1.0)
+        i = np.clip(np.searchsorted(self.mesh, x, side="right") - 1, 0, self.n_intervals - 1)
+        s = (x - self.mesh[i]) / (self.mesh[i + 1] - self.mesh[i])
+        values = np.concatenate([u["nodes"][:-1, None, :], u["states"]], axis=1)  # (N, d+1, ns)
+        out = np.zeros((len(x), self.model.n_states))
+        for k in range(self.degree + 1):
+            lk = np.ones_like(s)
+            for r in range(self.degree + 1):
+                if r != k:
+                    lk *= (s - self.tau[r]) / (self.tau[k] - self.tau[r])
+            out += lk[:, None] * values[i, k, :]
+        return out
+
+    # --- solves ------------------------------------------------------------------------
+    def rootfinder(self, tolerance: float, max_iterations: int):
+        """CasADi's compiled Newton (full steps, sparse LU): the fast path for warm starts."""
+        key = (tolerance, max_iterations)
+        if self._rootfinder is None or self._rootfinder[0] != key:
+            rf = ca.rootfinder("rf", "newton", {"x": self._X, "p": self._p, "g": self._R}, {
+                "abstol": tolerance, "abstolStep": 1e-14, "max_iter": max_iterations,
+                "error_on_fail": False, "linear_solver": "csparse",
+            })
+            self._rootfinder = (key, rf)
+        return self._rootfinder[1]

@@ -1,0 +1,82 @@
+"""Newton iterations on R(X; p) = 0 with the exact sparse Jacobian.
+
+``solve_newton`` first tries CasADi's compiled full-step Newton (fast: warm
+re-solves of a sweep); if that does not converge, it falls back to a damped
+Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
+residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+@dataclass
+class NewtonResult:
+    x: np.ndarray
+    converged: bool
+    iterations: int
+    residual: float
+    method: str
+    message: str = ""
+    history: list = field(default_factory=list)
+
+
+def _residual(problem, x, p) -> np.ndarray:
+    return np.asarray(problem.residual(x, p)).ravel()
+
+
+def _norm(r: np.ndarray) -> float:
+    return float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else np.inf
+
+
+def solve_newton(problem, x0: np.ndarray, p: np.ndarray, tolerance: float, max_iterations: int,
+                 fast: bool = True) -> NewtonResult:
+    """Solve the collocation system from ``x0`` (fast compiled Newton, then damped Newton)."""
+    if fast:
+        rf = problem.rootfinder(tolerance, max_iterations)
+        x = np.asarray(rf(x0, p)).ravel()
+        stats = rf.stats()
+        res = _norm(_residual(problem, x, p))
+        if res <= tolerance:
+            return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-newton")
+    return damped_newton(problem, x0, p, tolerance, max_iterations)
+
+
+def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:
+    """Newton with backtracking line search on the max-norm of the residual."""
+    x = np.asarray(x0, float).copy()
+    r = _residual(problem, x, p)
+    res = _norm(r)
+    history = [res]
+    if not np.isfinite(res):
+        return NewtonResult(x, False, 0, res, "damped-newton", "initial guess gives a non-finite residual", history)
+    for it in range(1, max_iterations + 1):
+        if res <= tolerance:
+            return NewtonResult(x, True, it - 1, res, "damped-newton", history=history)
+        r_dm, J_dm = problem.residual_jacobian(x, p)
+        J = sp.csc_matrix(J_dm.sparse())
+        try:
+            step = spla.spsolve(J, -np.asarray(r_dm).ravel())
+        except RuntimeError as exc:  # singular factorisation
+            return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history)
+        if not np.all(np.isfinite(step)):
+            return NewtonResult(x, False, it, res, "damped-newton", "singular Jacobian", history)
+        lam = 1.0
+        while lam > 1e-8:
+            trial = x + lam * step
+            r_trial = _residual(problem, trial, p)
+            res_trial = _norm(r_trial)
+            if res_trial < (1.0 - 1e-4 * lam) * res or (res_trial <= tolerance):
+                break
+            lam *= 0.5
+        else:
+            return NewtonResult(x, False, it, res, "damped-newton", "line search failed (no descent)", history)
+        x, r, res = trial, r_trial, res_trial
+        history.append(res)
+    converged = res <= tolerance
+    return NewtonResult(x, converged, max_iterations, res, "damped-newton",
+                        "" if converged else f"no convergence in {max_iterations} iterations", history)
