@@ -89,7 +89,9 @@ class Simulation:
                     "u_t": np.zeros_like(z), "u_tau": np.zeros_like(z)}
         report = SolverReport(True, 0, 0.0, 0, 0, 0, "compact-bed", time.perf_counter() - t0,
                               message=reason, error_estimate=0.0)
-        return Solution(self.problem, summary, profiles, report, flags=["compact_unthermalized", reason])
+        identities = {"base_normal_stress": 0.0, "mass_integral": 0.0, "energy_balance": 0.0}
+        return Solution(self.problem, summary, report, ["compact_unthermalized", reason],
+                        profiles=profiles, identities=identities)
 
     # --- initial guess ---------------------------------------------------------------------
     def _dissipation_profile(self, x, w):
@@ -101,7 +103,8 @@ class Simulation:
 
     def initial_guess(self) -> np.ndarray:
         """Isothermal bed whose total dissipation matches the base supply; q from dq/dx."""
-        xs = np.linspace(0.0, 1.0, 2001)
+        xs = 1.0 - np.linspace(0.0, 1.0, 401) ** 2  # fine near the free surface
+        xs = xs[::-1]
 
         def mismatch(logw):
             w = np.exp(logw)
@@ -109,7 +112,7 @@ class Simulation:
             supply = float(self.base_fn(w, self.p)[1])
             return np.log(max(supply, 1e-300)) - np.log(max(np.trapezoid(rate, xs), 1e-300))
 
-        grid = np.linspace(np.log(1e-3), np.log(1e3), 61)
+        grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
         vals = np.array([mismatch(g) for g in grid])
         sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
         logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
@@ -163,11 +166,11 @@ class Simulation:
         nodes = self.compiled.unpack(X)["nodes"]
         if result.converged and not (np.all(nodes[:, 0] > 0) or np.all(nodes[:, 0] < 0)):
             result.converged, result.message = False, "w = T^1/2 changes sign: not a physical solution"
-        if np.all(nodes[:, 0] < 0):  # the equations are even in w
-            X = self.compiled.pack(*(lambda u: (u["nodes"] * [-1, 1], u["states"] * [-1, 1], u["algebraic"]))(
-                self.compiled.unpack(X)))
+        if np.all(nodes[:, 0] < 0):  # the equations are even in w: report the w > 0 branch
+            u = self.compiled.unpack(X)
+            X = self.compiled.pack(u["nodes"] * [-1, 1], u["states"] * [-1, 1], u["algebraic"])
         out = self._outputs(self.compiled, X)
-        summary, profiles = out.summary(), out.profiles()
+        summary = out.summary()
         r = np.asarray(self.compiled.residual(X, self.p)).ravel()
         top_q = float(self.compiled.unpack(X)["nodes"][-1, 1])
         report = SolverReport(
@@ -181,7 +184,6 @@ class Simulation:
                 "slip_t": abs(float(out.base["M"][0])) / self.problem.bed.mass_holdup,  # M_t = S_nt = 0
                 "slip_tau": abs(float(out.base["M"][1])) / self.problem.bed.mass_holdup,
             },
-            identities=out.identities(profiles),
         )
         if self.rule.tangential_rank()[0] < 2:
             flags.append("slip_partly_indeterminate: the wall transmits no tangential momentum along "
@@ -193,7 +195,7 @@ class Simulation:
         report.wall_time_s = time.perf_counter() - t0
         if not report.converged:
             flags.append(f"not converged: {result.message}")
-        return Solution(self.problem, summary, profiles, report, flags, state=X)
+        return Solution(self.problem, summary, report, flags, outputs=out, state=X)
 
     def _error_estimate(self, X, summary) -> float:
         """Max relative change of the summary on a mesh with half the intervals."""
@@ -206,7 +208,7 @@ class Simulation:
             return float("inf")
         other = self._outputs(coarse, res.x).summary()
         keys = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau"]
-        scale = max(abs(summary["u_t"]), abs(summary["u_tau"]), 1e-12)
+        scale = max(abs(summary["u_t"]), abs(summary["u_tau"]), 1e-9 * summary["T_sqrt_base"])
         errs = [abs(summary[k] - other[k]) / (scale if k.startswith("u_") else max(abs(summary[k]), 1e-12))
                 for k in keys]
         return float(max(errs))

@@ -22,6 +22,8 @@ class FlatParameters(BoundaryParameters):
 
 
 class FlatWall(Boundary):
+    """Flat vibrating wall (exact k = n limit); transmits no tangential momentum."""
+
     kind = "flat"
     Parameters = FlatParameters
 
@@ -116,6 +118,8 @@ class SquareParameters(_BumpyParameters):
 
 
 class SquareArray(Boundary):
+    """Square array of hemispheres, α = 90°, Δ_t = Δ_α (Sections 3.1, 3.3)."""
+
     kind = "square"
     Parameters = SquareParameters
 
@@ -155,6 +159,8 @@ class SkewParameters(_BumpyParameters):
 
 
 class SkewArray(Boundary):
+    """General (skew) array α, Δ_t, Δ_α of Fig 3.3, including ridges (Δ = −1)."""
+
     kind = "skew"
     Parameters = SkewParameters
 

@@ -128,18 +128,29 @@ class IsotropicFreeSurface:
 
     # --- numeric helpers (numpy) --------------------------------------------------------
     def nu_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
-        """Invert p(ν, T) = pressure for ν ∈ [0, ν_m) by bisection on log p (vectorised)."""
+        """Invert p(ν, T) = pressure for ν ∈ [0, ν_m): bisection on λ = logit(ν/ν_m) (vectorised).
+
+        p is increasing in ν; 70 halvings of λ ∈ [−800, 50] resolve ν to round-off.
+        """
         pressure = np.asarray(pressure, float)
         T = np.broadcast_to(np.asarray(T, float), pressure.shape)
-        lo = np.zeros_like(pressure)
-        hi = np.full_like(pressure, self.closure.packing_limit)
-        positive = pressure > 0
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            val = self.closure.pressure(mid, T, e)
-            above = val > pressure
-            hi = np.where(above, mid, hi)
-            lo = np.where(above, lo, mid)
-            if np.all(hi - lo <= 1e-16 * np.maximum(hi, 1e-300)):
-                break
-        return np.where(positive, 0.5 * (lo + hi), 0.0)
+        nu_m = self.closure.packing_limit
+        lo = np.full(pressure.shape, -800.0)
+        hi = np.full(pressure.shape, 50.0)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            for _ in range(70):
+                mid = 0.5 * (lo + hi)
+                above = self.closure.pressure(nu_m / (1.0 + np.exp(-mid)), T, e) > pressure
+                hi = np.where(above, mid, hi)
+                lo = np.where(above, lo, mid)
+            nu = nu_m / (1.0 + np.exp(-0.5 * (lo + hi)))
+        return np.where(pressure > 0, nu, 0.0)
+
+    def refine_nu(self, lam: np.ndarray, pressure: np.ndarray, T: np.ndarray, e: float, steps: int = 4):
+        """Newton steps on log p(ν(λ), T) = log pressure from a nearby λ (e.g. interpolated)."""
+        nu_m, h = self.closure.packing_limit, 1e-30
+        for _ in range(steps):
+            z = lam + 1j * h
+            val = np.log(self.closure.pressure(nu_m / (1.0 + np.exp(-z)), T, e))
+            lam = lam - (val.real - np.log(pressure)) / (val.imag / h)
+        return nu_m / (1.0 + np.exp(-lam))

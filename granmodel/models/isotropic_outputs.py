@@ -19,10 +19,16 @@ class IsotropicOutputs:
         self.base = base
 
     def fields(self, x):
-        """w, q, ν at mass fractions x (ν by inverting p(ν, w²) = m_t(1 − x))."""
+        """w, q, ν at mass fractions x; ν solves p(ν, w²) = m_t(1 − x) exactly (Newton from the
+        interpolated collocation values)."""
+        x = np.asarray(x, float)
         y = self.compiled.state_polynomial(self.X, x)
         w, q = y[:, 0], y[:, 1]
-        nu = self.model.nu_from_pressure(self.m_t * (1.0 - np.asarray(x)), w**2, self.e)
+        pressure = self.m_t * (1.0 - x)
+        lam = self.compiled.algebraic_polynomial(self.X, x)[:, 0]
+        safe = pressure > 0
+        nu = np.zeros_like(x)
+        nu[safe] = self.model.refine_nu(lam[safe], pressure[safe], w[safe] ** 2, self.e)
         return w, q, nu
 
     def _h(self, x):
@@ -84,14 +90,16 @@ class IsotropicOutputs:
         nu_max = float(self.fields(np.array([x_peak]))[2][0])
         z = self.height(np.array([x_peak, MASS_FRACTION_HEIGHT]))
         u = np.asarray(self.base["u"]).ravel()
+        slip = float(np.hypot(u[0], u[1]))
+        resolved = slip > 1e-12 * max(float(w[0]), 1.0)  # below: round-off of a symmetric drive
         return {
             "T_sqrt_base": float(w[0]), "T_sqrt_top": float(w[1]),
             "T_base": float(w[0] ** 2), "T_top": float(w[1] ** 2),
             "nu_base": float(nu[0]), "nu_max": nu_max,
             "beta_d": float(z[0]), "beta": float(z[1]),
             "u_t": float(u[0]), "u_tau": float(u[1]),
-            "slip": float(np.hypot(u[0], u[1])),
-            "slip_direction_deg": float(np.degrees(np.arctan2(u[1], u[0]))) if np.hypot(u[0], u[1]) > 0 else 0.0,
+            "slip": slip,
+            "slip_direction_deg": float(np.degrees(np.arctan2(u[1], u[0]))) if resolved else 0.0,
             "q_base": float(q[0]),
         }
 

@@ -14,6 +14,20 @@ from granmodel.parameters.particles import Particles
 T, TAU, N = 0, 1, 2
 
 
+def cosd(deg) -> np.ndarray:
+    """cos of degrees, exact (0, ±1) at multiples of 90° so that ξ = 90° gives exactly no drive."""
+    deg = np.asarray(deg, float)
+    quarter = np.round(deg / 90.0)
+    exact = np.isclose(deg, 90.0 * quarter, rtol=0.0, atol=1e-12)
+    table = np.array([1.0, 0.0, -1.0, 0.0])[np.mod(quarter, 4).astype(int)]
+    return np.where(exact, table, np.cos(np.radians(deg)))
+
+
+def sind(deg) -> np.ndarray:
+    """sin of degrees, exact at multiples of 90°."""
+    return cosd(90.0 - np.asarray(deg, float))
+
+
 class StatisticalVibration(BaseModel):
     """Total energy E = tr(β)/3 and its direction θ, φ (4.53)–(4.55), with phases ξ_nt, ξ_nτ.
 
@@ -31,15 +45,13 @@ class StatisticalVibration(BaseModel):
     phase_ntau_deg: float = Field(90.0, description="ξ_nτ, phase of n relative to τ")
 
     def beta(self, particles: Particles | None = None) -> np.ndarray:
-        th, ph = np.radians(self.theta_deg), np.radians(self.phi_deg)
-        v = np.sqrt(3.0 * self.energy) * np.array(
-            [np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)]
-        )
-        xnt, xnta = np.radians(self.phase_nt_deg), np.radians(self.phase_ntau_deg)
+        th, ph = self.theta_deg, self.phi_deg
+        v = np.sqrt(3.0 * self.energy) * np.array([sind(th) * cosd(ph), sind(th) * sind(ph), cosd(th)])
+        xnt, xnta = self.phase_nt_deg, self.phase_ntau_deg
         cos = np.ones((3, 3))
-        cos[N, T] = cos[T, N] = np.cos(xnt)
-        cos[N, TAU] = cos[TAU, N] = np.cos(xnta)
-        cos[T, TAU] = cos[TAU, T] = np.cos(xnta - xnt)
+        cos[N, T] = cos[T, N] = cosd(xnt)
+        cos[N, TAU] = cos[TAU, N] = cosd(xnta)
+        cos[T, TAU] = cos[TAU, T] = cosd(xnta - xnt)
         return np.outer(v, v) * cos
 
 
@@ -68,10 +80,10 @@ class HarmonicVibration(BaseModel):
         omega = 2.0 * np.pi * self.frequency_hz
         amp = np.array([self.amplitude_t_m, self.amplitude_tau_m, self.amplitude_n_m])
         mult = np.array([self.multiplier_t, self.multiplier_tau, 1])
-        phase = np.radians([self.phase_t_deg, self.phase_tau_deg, self.phase_n_deg])
+        phase = np.array([self.phase_t_deg, self.phase_tau_deg, self.phase_n_deg])
         vel = amp * mult * omega
         same = mult[:, None] == mult[None, :]
-        return np.where(same, 0.5 * np.outer(vel, vel) * np.cos(phase[:, None] - phase[None, :]), 0.0)
+        return np.where(same, 0.5 * np.outer(vel, vel) * cosd(phase[:, None] - phase[None, :]), 0.0)
 
     def beta(self, particles: Particles | None = None) -> np.ndarray:
         if particles is None or particles.diameter_m is None:

@@ -116,21 +116,34 @@ class CollocationProblem:
         h = np.diff(self.mesh)
         return self.mesh[:-1, None] + h[:, None] * self.tau[None, 1:]
 
+    def _locate(self, x):
+        x = np.clip(np.asarray(x, float), 0.0, 1.0)
+        i = np.clip(np.searchsorted(self.mesh, x, side="right") - 1, 0, self.n_intervals - 1)
+        return i, (x - self.mesh[i]) / (self.mesh[i + 1] - self.mesh[i])
+
+    @staticmethod
+    def _lagrange(points: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Lagrange basis through ``points`` evaluated at s, shape (len(s), len(points))."""
+        out = np.ones((len(s), len(points)))
+        for k in range(len(points)):
+            for r in range(len(points)):
+                if r != k:
+                    out[:, k] *= (s - points[r]) / (points[k] - points[r])
+        return out
+
     def state_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Differential states at arbitrary x ∈ [0, 1] from the collocation polynomials."""
         u = self.unpack(X)
-        x = np.clip(np.asarray(x, float), 0.0, 1.0)
-        i = np.clip(np.searchsorted(self.mesh, x, side="right") - 1, 0, self.n_intervals - 1)
-        s = (x - self.mesh[i]) / (self.mesh[i + 1] - self.mesh[i])
+        i, s = self._locate(x)
         values = np.concatenate([u["nodes"][:-1, None, :], u["states"]], axis=1)  # (N, d+1, ns)
-        out = np.zeros((len(x), self.model.n_states))
-        for k in range(self.degree + 1):
-            lk = np.ones_like(s)
-            for r in range(self.degree + 1):
-                if r != k:
-                    lk *= (s - self.tau[r]) / (self.tau[k] - self.tau[r])
-            out += lk[:, None] * values[i, k, :]
-        return out
+        basis = self._lagrange(self.tau, s)
+        return np.einsum("pk,pkn->pn", basis, values[i])
+
+    def algebraic_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Algebraic unknowns interpolated through the Legendre points of each interval."""
+        i, s = self._locate(x)
+        basis = self._lagrange(self.tau[1:], s)
+        return np.einsum("pk,pkn->pn", basis, self.unpack(X)["algebraic"][i])
 
     # --- solves ------------------------------------------------------------------------
     def rootfinder(self, tolerance: float, max_iterations: int):

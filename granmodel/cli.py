@@ -1,0 +1,153 @@
+"""Command line: granmodel demo | solve | sweep | figures | list | schema."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from importlib.resources import files
+from pathlib import Path
+
+import numpy as np
+
+SUMMARY_KEYS = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau", "converged"]
+
+
+def _print_summary(sol) -> None:
+    for key in SUMMARY_KEYS:
+        print(f"  {key:12s} {sol.summary[key]}")
+    rep = sol.solver
+    print(f"  solver: {rep.method}, {rep.iterations} iterations, residual {rep.residual:.2e}, "
+          f"{rep.mesh_intervals}x{rep.degree} mesh, error estimate {rep.error_estimate}, {rep.wall_time_s:.3f} s")
+    for flag in sol.flags:
+        print(f"  flag: {flag}")
+
+
+def _load(config):
+    from granmodel.parameters.problem import Problem
+
+    return Problem.from_file(config)
+
+
+def _solve_and_write(problem, json_out, plot_out, label) -> int:
+    from granmodel.plotting import plot_profiles
+    from granmodel.simulation import solve
+
+    sol = solve(problem)
+    _print_summary(sol)
+    if json_out:
+        sol.to_json(json_out)
+        print(f"  wrote {json_out}")
+    if plot_out:
+        plot_profiles([sol], [label], plot_out)
+        print(f"  wrote {plot_out}")
+    return 0 if sol.converged else 2
+
+
+def cmd_demo(args) -> int:
+    from granmodel.parameters.problem import Problem, load_mapping
+
+    path = files("granmodel") / "data" / "default.yaml"
+    problem = Problem.model_validate(load_mapping(Path(str(path))))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print("granmodel demo: isotropic bed (Chapter 5) on a square array, θ = 54.74°, E = 4, m_t = 5")
+    return _solve_and_write(problem, out / "demo.json", out / "demo.png", "θ = 54.74°")
+
+
+def cmd_solve(args) -> int:
+    return _solve_and_write(_load(args.config), args.json, args.plot, Path(args.config).stem)
+
+
+def _parse_values(text: str) -> list:
+    if ":" in text:
+        start, stop, num = text.split(":")
+        return list(np.linspace(float(start), float(stop), int(num)))
+    return [float(v) for v in text.split(",")]
+
+
+def cmd_sweep(args) -> int:
+    from granmodel.plotting import plot_sweep
+    from granmodel.sweep import sweep
+
+    result = sweep(_load(args.config), args.field, _parse_values(args.values), progress=not args.quiet)
+    table = result.table()
+    keys = [k for k in SUMMARY_KEYS if k != "converged"]
+    print(" ".join(f"{k:>12s}" for k in [args.field] + keys + ["converged"]))
+    for i, v in enumerate(result.values):
+        row = [v] + [table[k][i] for k in keys]
+        print(" ".join(f"{x:12.6g}" for x in row), bool(table["converged"][i]))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"field": args.field, "table": {k: v.tolist() for k, v in table.items()},
+                       "failures": result.failures}, fh, indent=1)
+    if args.plot:
+        plot_sweep(table[args.field], {k: table[k] for k in ("T_sqrt_base", "nu_base", "beta")},
+                   args.field, "value", args.plot)
+    if result.failures:
+        print(f"failed points: {result.failures}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def cmd_figures(args) -> int:
+    from granmodel.figures import make_figures
+
+    failures = make_figures(Path(args.out), only=args.only.split(",") if args.only else None,
+                            progress=not args.quiet)
+    return 2 if failures else 0
+
+
+def cmd_list(args) -> int:
+    from granmodel import registry
+
+    for title, reg in (("closures", registry.closures), ("boundaries", registry.boundaries),
+                       ("radial distributions", registry.radial_distributions)):
+        print(f"{title} ({reg.group}):")
+        for name, doc in reg.describe().items():
+            print(f"  {name:12s} {doc}")
+    return 0
+
+
+def cmd_schema(args) -> int:
+    from granmodel.parameters.schema import problem_json_schema
+
+    print(json.dumps(problem_json_schema(), indent=1))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="granmodel", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("demo", help="solve the built-in default example")
+    p.add_argument("--out", default="granmodel-demo", help="output folder for demo.json and demo.png")
+    p.set_defaults(func=cmd_demo)
+    p = sub.add_parser("solve", help="solve a YAML/JSON/TOML problem")
+    p.add_argument("config")
+    p.add_argument("--json")
+    p.add_argument("--plot")
+    p.set_defaults(func=cmd_solve)
+    p = sub.add_parser("sweep", help="sweep one field, e.g. --field vibration.theta_deg --values 0:90:19")
+    p.add_argument("config")
+    p.add_argument("--field", required=True)
+    p.add_argument("--values", required=True, help="start:stop:count or comma-separated list")
+    p.add_argument("--json")
+    p.add_argument("--plot")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_sweep)
+    p = sub.add_parser("figures", help="reproduce the thesis figures of Chapter 5")
+    p.add_argument("--out", default="figures")
+    p.add_argument("--only", help="comma-separated figure numbers, e.g. 5.1,5.8")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_figures)
+    sub.add_parser("list", help="registered closures, boundaries, radial distributions").set_defaults(func=cmd_list)
+    sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,58 @@
+"""Figures in the style of the thesis: profiles T^{1/2}(z), ν(z) and swept summaries."""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT  # noqa: E402
+
+
+def _profile_axis(ax, solutions, labels, key, xlabel, z_max):
+    for sol, label in zip(solutions, labels):
+        prof = sol.profiles
+        z = np.asarray(prof["z"])
+        keep = z <= z_max
+        line, = ax.plot(np.asarray(prof[key])[keep], z[keep], label=label)
+        beta = sol.summary["beta"]
+        value = np.interp(beta, z, np.asarray(prof[key]))
+        ax.plot([value], [beta], "o", color=line.get_color())
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("z")
+    ax.set_ylim(0, z_max)
+    ax.grid(alpha=0.3)
+
+
+def plot_profiles(solutions, labels, path=None, title: str = ""):
+    """T^{1/2}(z) and ν(z) side by side; dots at β, below which 99 % of m_t lies (Fig 5.1)."""
+    z_max = 1.5 * max(s.summary["beta"] for s in solutions)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.5), sharey=True)
+    _profile_axis(axes[0], solutions, labels, "T_sqrt", r"$\mathcal{T}^{1/2}$", z_max)
+    _profile_axis(axes[1], solutions, labels, "nu", r"$\nu$", z_max)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title or f"dots: {int(100 * MASS_FRACTION_HEIGHT)} % of the mass below", fontsize=10)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def plot_sweep(x, curves: dict, xlabel: str, ylabel: str, path=None, title: str = "", styles: dict | None = None):
+    """Curves y(x); ``curves`` maps label → y array (NaN where a point failed)."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    for label, y in curves.items():
+        ax.plot(x, y, (styles or {}).get(label, "-"), label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
