@@ -1,0 +1,161 @@
+"""Chapter 5 free-surface problem: convergence, trends of Section 5.2, identities, slip, degenerate beds."""
+from functools import lru_cache
+import json
+
+import numpy as np
+import pytest
+
+from granmodel.parameters.problem import Problem
+from granmodel.simulation import NoSteadyStateError, Simulation, solve
+from tests.conftest import FIG51
+
+THETAS = [0.0, 35.26, 54.74, 90.0]
+
+
+def problem_with(**changes) -> Problem:
+    p = Problem.model_validate(FIG51)
+    for path, value in changes.items():
+        p = p.replace(path.replace("__", "."), value)
+    return p
+
+
+@lru_cache(maxsize=None)
+def solved(theta=54.74, phase_nt=90.0, energy=4.0, intervals=32):
+    p = problem_with(vibration__theta_deg=theta, vibration__phase_nt_deg=phase_nt, vibration__energy=energy,
+                     solver__mesh_intervals=intervals)
+    return solve(p)
+
+
+@pytest.mark.parametrize("theta", THETAS)
+def test_fig51_cases_converge_with_small_residual_and_error(theta):
+    sol = solved(theta)
+    assert sol.converged and sol.summary["converged"]
+    assert sol.solver.residual < 1e-10
+    assert sol.solver.error_estimate < 1e-5
+    assert all(v < 1e-10 for v in sol.solver.boundary_residuals.values())
+
+
+def test_section_5_2_trends_with_theta():
+    s = [solved(t).summary for t in THETAS]
+    T0 = [x["T_sqrt_base"] for x in s]
+    beta = [x["beta"] for x in s]
+    nu_max = [x["nu_max"] for x in s]
+    assert np.all(np.diff(T0) < 0), "temperature falls as θ grows"
+    assert np.all(np.diff(beta) < 0), "the bed gets shallower"
+    assert np.all(np.diff(nu_max) > 0), "and denser"
+    for x in s:
+        assert x["nu_base"] < 0.8 * x["nu_max"] and x["beta_d"] > 0, "ν low at the base, peaks inside"
+        assert x["T_sqrt_top"] < x["T_sqrt_base"]
+
+
+def test_profiles_monotone_temperature_and_vanishing_density_at_top():
+    sol = solved(0.0)
+    prof = sol.profiles
+    assert np.all(np.diff(prof["z"]) > 0)
+    assert np.all(np.diff(prof["T"]) < 0), "temperature decreases monotonically from the floor"
+    w, q, nu = sol._outputs.fields(np.array([1.0]))
+    assert nu[0] == 0.0 and q[0] == pytest.approx(0.0, abs=1e-12)
+    assert prof["nu"][-1] < 0.05 * sol.summary["nu_max"]
+
+
+@pytest.mark.parametrize("theta", [0.0, 54.74])
+def test_conservation_identities(theta):
+    ids = solved(theta).identities
+    assert ids["base_normal_stress"] < 1e-12  # P_nn(0) = m_t
+    assert ids["mass_integral"] < 1e-6  # ∫ν dz = m (Simpson on the output grid)
+    assert ids["energy_balance"] < 1e-9  # q(0) = ∫ −Γ_ii dz
+
+
+def test_mesh_refinement_changes_summary_below_1e6():
+    coarse, fine = solved(54.74, intervals=32).summary, solved(54.74, intervals=64).summary
+    for key in ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta"]:
+        assert abs(coarse[key] - fine[key]) <= 1e-6 * abs(fine[key]), key
+
+
+@pytest.mark.parametrize("theta", [0.0, 90.0])
+def test_no_slip_for_purely_normal_or_tangential_vibration(theta):
+    sol = solved(theta, phase_nt=0.0)
+    assert sol.summary["slip"] < 1e-12
+
+
+def test_no_slip_when_tangential_vibration_is_out_of_phase():
+    assert solved(45.0, phase_nt=90.0).summary["slip"] < 1e-12
+
+
+def test_slip_has_interior_optimum_in_theta():
+    thetas = [0.0, 15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
+    u = [solved(t, phase_nt=0.0).summary["u_t"] for t in thetas]
+    assert all(x > 1e-3 for x in u[1:-1])
+    k = int(np.argmax(u))
+    assert 0 < k < len(u) - 1
+
+
+def test_phase_shift_by_180_reverses_slip():
+    a, b = solved(45.0, phase_nt=0.0).summary, solved(45.0, phase_nt=180.0).summary
+    assert a["u_t"] == pytest.approx(-b["u_t"], rel=1e-9)
+    assert a["T_sqrt_base"] == pytest.approx(b["T_sqrt_base"], rel=1e-12)
+    assert abs(a["u_tau"]) < 1e-12
+
+
+def test_warm_start_reproduces_cold_solution():
+    cold = solved(54.74)
+    sim = Simulation(problem_with(vibration__theta_deg=60.0))
+    warm = sim.solve(warm_start=cold)
+    fresh = Simulation(problem_with(vibration__theta_deg=60.0)).solve()
+    assert warm.converged and warm.solver.method == "casadi-newton"
+    for key in ["T_sqrt_base", "beta", "nu_max"]:
+        assert warm.summary[key] == pytest.approx(fresh.summary[key], rel=1e-9)
+
+
+def test_no_energy_gives_flagged_compact_bed():
+    sol = solve(problem_with(vibration__energy=0.0))
+    s = sol.summary
+    assert s["state"] == "compact" and "compact_unthermalized" in sol.flags
+    assert s["T_sqrt_base"] == 0.0 and s["nu_base"] == 0.65 and s["beta"] == pytest.approx(0.99 * 5 / 0.65)
+    assert all(np.isfinite(v) for v in s.values() if isinstance(v, float))
+
+
+def test_vibration_along_smooth_direction_gives_compact_bed():
+    cfg = dict(FIG51)
+    cfg["boundary"] = {"kind": "skew", "spacing_t": 0.22, "spacing_alpha": -1.0, "angle_deg": 90,
+                       "size_ratio": 1, "restitution": 0.9}
+    cfg["vibration"] = {"energy": 4, "theta_deg": 90, "phi_deg": 90}
+    assert solve(Problem.model_validate(cfg)).summary["state"] == "compact"
+    cfg["vibration"] = {"energy": 4, "theta_deg": 90, "phi_deg": 0}  # across the ridges: thermalised
+    sol = solve(Problem.model_validate(cfg))
+    assert sol.converged and sol.summary["state"] == "thermalized" and sol.summary["T_sqrt_base"] > 0.5
+
+
+def test_flat_boundary_solves_and_flags_indeterminate_slip():
+    cfg = dict(FIG51)
+    cfg["boundary"] = {"kind": "flat", "restitution": 0.9}
+    cfg["vibration"] = {"energy": 4, "theta_deg": 54.74, "phi_deg": 45, "phase_nt_deg": 0}
+    sol = solve(Problem.model_validate(cfg))
+    assert sol.converged
+    assert sol.summary["u_t"] == 0.0 and sol.summary["u_tau"] == 0.0
+    assert any(f.startswith("slip_partly_indeterminate") for f in sol.flags)
+
+
+def test_perfectly_elastic_everything_has_no_steady_state():
+    with pytest.raises(NoSteadyStateError, match="no steady state"):
+        solve(problem_with(particles__restitution=1.0, boundary__restitution=1.0))
+
+
+def test_elastic_particles_with_dissipative_wall_give_isothermal_bed():
+    sol = solve(problem_with(particles__restitution=1.0))
+    assert sol.converged
+    assert sol.summary["T_sqrt_top"] == pytest.approx(sol.summary["T_sqrt_base"], rel=1e-9)
+    assert sol.summary["q_base"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_solution_json_has_the_documented_keys(tmp_path):
+    sol = solved(54.74)
+    out = tmp_path / "s.json"
+    sol.to_json(out)
+    data = json.loads(out.read_text())
+    assert set(data) >= {"summary", "profiles", "problem", "solver"}
+    assert set(data["summary"]) >= {"T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta",
+                                    "u_t", "u_tau", "converged"}
+    assert set(data["profiles"]) >= {"z", "nu", "T", "u_t", "u_tau"}
+    assert set(data["solver"]) >= {"converged", "iterations", "residual", "mesh_points", "wall_time_s"}
+    assert Problem.model_validate(data["problem"]) == sol.problem

@@ -1,0 +1,132 @@
+"""Input models: validation errors name the field, the condition and the bound; config formats."""
+import json
+
+import numpy as np
+import pytest
+import yaml
+from pydantic import ValidationError
+
+from granmodel.parameters.problem import Problem
+from granmodel.parameters.vibration import HarmonicVibration, StatisticalVibration
+from granmodel.simulation import solve
+from tests.conftest import FIG51
+
+
+def with_boundary(**kw):
+    cfg = json.loads(json.dumps(FIG51))
+    cfg["boundary"].update(kw)
+    return cfg
+
+
+def test_no_touch_violation_names_field_condition_and_bound():
+    cfg = with_boundary(kind="skew", spacing_t=0.6, spacing_alpha=0.22, angle_deg=90)
+    with pytest.raises(ValidationError) as err:
+        Problem.model_validate(cfg)
+    text = str(err.value)
+    assert "spacing_t" in text and "no-touch" in text and "(3.59)" in text
+    bound = float(text.split("largest admissible spacing_t is ")[1].split()[0])
+    ok = with_boundary(kind="skew", spacing_t=bound - 1e-4, spacing_alpha=0.22, angle_deg=90)
+    Problem.model_validate(ok)  # just inside the bound is admissible
+
+
+def test_square_bound_matches_circumradius_condition():
+    """Square array, r = 1: half-diagonal (1+Δ)/√2 < √3/2 ⇒ Δ < √(3/2) − 1."""
+    limit = np.sqrt(1.5) - 1.0
+    Problem.model_validate(with_boundary(spacing_t=limit - 1e-6, spacing_alpha=limit - 1e-6))
+    with pytest.raises(ValidationError, match="largest admissible spacing is 0.2247"):
+        Problem.model_validate(with_boundary(spacing_t=limit + 1e-6, spacing_alpha=limit + 1e-6))
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("particles", {"restitution": 1.2}, "less than or equal to 1"),
+    ("particles", {"restitution": 0.0}, "greater than 0"),
+    ("vibration", {"beta": [[1, 0, 2], [0, 1, 0], [2, 0, 1]]}, "positive semi-definite"),
+    ("vibration", {"beta": [[1, 0, 0.1], [0, 1, 0], [0, 0, 1]]}, "symmetric"),
+    ("closure", "garzo", "registered: isotropic"),
+    ("bed", {"mass_holdup": -1}, "greater than 0"),
+])
+def test_invalid_inputs_are_rejected_with_a_clear_message(field, value, match):
+    cfg = json.loads(json.dumps(FIG51))
+    cfg[field] = value
+    with pytest.raises((ValidationError, KeyError), match=match):
+        Problem.model_validate(cfg)
+
+
+def test_unknown_boundary_kind_lists_registered_kinds():
+    with pytest.raises(KeyError, match="registered: flat, skew, square"):
+        Problem.model_validate(with_boundary(kind="random"))
+
+
+def test_spacing_below_minus_one_is_rejected():
+    with pytest.raises(ValidationError, match="spacing_alpha"):
+        Problem.model_validate(with_boundary(kind="skew", spacing_alpha=-1.5, angle_deg=60))
+
+
+def test_square_requires_square_geometry():
+    with pytest.raises(ValidationError, match="use kind 'skew'"):
+        Problem.model_validate(with_boundary(spacing_alpha=0.1))
+
+
+def test_statistical_vibration_energy_split():
+    b = StatisticalVibration(energy=4, theta_deg=35.26438968, phi_deg=0).beta()
+    assert np.trace(b) / 3 == pytest.approx(4)
+    assert b[2, 2] == pytest.approx(2 / 3 * 12, rel=1e-9)  # θ = 35.26°: 2/3 of the energy normal
+    assert b[0, 2] == 0.0  # ξ_nt = 90° exactly decouples t and n
+
+
+def test_harmonic_vibration_maps_by_4_52():
+    h = HarmonicVibration(frequency_hz=50, amplitude_n_m=1e-3, amplitude_t_m=2e-3, multiplier_t=1,
+                          multiplier_tau=2, amplitude_tau_m=1e-3, phase_t_deg=30)
+    B = h.dimensional_B()
+    omega = 2 * np.pi * 50
+    assert B[2, 2] == pytest.approx(0.5 * (1e-3 * omega) ** 2)
+    assert B[0, 2] == pytest.approx(0.5 * 1e-3 * 2e-3 * omega**2 * np.cos(np.radians(30)))
+    assert B[1, 2] == 0.0 and B[0, 1] == 0.0  # unequal frequency multipliers do not correlate
+    assert np.linalg.eigvalsh(B).min() >= -1e-15
+
+
+def test_harmonic_input_needs_particle_diameter():
+    cfg = json.loads(json.dumps(FIG51))
+    cfg["vibration"] = {"frequency_hz": 30, "amplitude_n_m": 1e-3}
+    with pytest.raises(ValidationError, match="diameter_m"):
+        Problem.model_validate(cfg)
+
+
+def test_harmonic_and_statistical_inputs_give_the_same_solution():
+    d, g = 2e-3, 9.81
+    omega = 2 * np.pi * 40.0
+    amp = np.sqrt(2 * 12.0 * d * g) / omega  # V_n² = 3E = 12 (θ = 0, E = 4)
+    cfg = json.loads(json.dumps(FIG51))
+    cfg["particles"]["diameter_m"] = d
+    cfg["vibration"] = {"frequency_hz": 40.0, "amplitude_n_m": amp, "gravity_m_s2": g}
+    harmonic = Problem.model_validate(cfg)
+    cfg["vibration"] = {"energy": 4, "theta_deg": 0}
+    statistical = Problem.model_validate(cfg)
+    np.testing.assert_allclose(harmonic.beta(), statistical.beta(), atol=1e-12)
+    assert solve(harmonic).summary["T_sqrt_base"] == pytest.approx(solve(statistical).summary["T_sqrt_base"],
+                                                                    rel=1e-9)
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".json", ".toml"])
+def test_config_formats_round_trip(tmp_path, suffix):
+    path = tmp_path / f"p{suffix}"
+    if suffix == ".yaml":
+        path.write_text(yaml.safe_dump(FIG51))
+    elif suffix == ".json":
+        path.write_text(json.dumps(FIG51))
+    else:
+        lines = ['closure = "isotropic"']
+        for section in ("particles", "bed", "boundary", "vibration"):
+            lines.append(f"[{section}]")
+            lines += [f"{k} = {json.dumps(v)}" for k, v in FIG51[section].items()]
+        path.write_text("\n".join(lines))
+    assert Problem.from_file(path) == Problem.model_validate(FIG51)
+
+
+def test_replace_validates_the_new_value():
+    p = Problem.model_validate(FIG51)
+    assert p.replace("vibration.theta_deg", 10.0).vibration.theta_deg == 10.0
+    with pytest.raises(ValidationError):
+        p.replace("vibration.theta_deg", 120.0)
+    with pytest.raises(KeyError, match="no field"):
+        p.replace("vibration.nonsense", 1.0)
