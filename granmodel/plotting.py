@@ -6,6 +6,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import textwrap  # noqa: E402
 
 from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT  # noqa: E402
 
@@ -40,17 +41,18 @@ def plot_profiles(solutions, labels, path=None, title: str = ""):
     return fig
 
 
-def plot_sweep(x, curves: dict, xlabel: str, ylabel: str, path=None, title: str = "", styles: dict | None = None):
+def plot_sweep(x, curves: dict, xlabel: str, ylabel: str, path=None, title: str = "", styles: dict | None = None,
+               colors: dict | None = None):
     """Curves y(x); ``curves`` maps label → y array (NaN where a point failed)."""
-    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    fig, ax = plt.subplots(figsize=(6.0, 4.4))
     for label, y in curves.items():
-        ax.plot(x, y, (styles or {}).get(label, "-"), label=label)
+        ax.plot(x, y, (styles or {}).get(label, "-"), color=(colors or {}).get(label), label=label)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(textwrap.fill(title, 70), fontsize=8)
     fig.tight_layout()
     if path:
         fig.savefig(path, dpi=120)

@@ -88,12 +88,16 @@ def _per_sample(C, Psi, k, v, e):
     psi = (U_FLOW + v) + Psi
     g = psi - c
     y = g @ k
-    w = np.clip(y, 0.0, None)
+    hit = y > 0  # impending collisions; the others contribute zero
+    out = np.zeros((len(y), 12))
+    c, y = c[hit], y[hit]
     dc = (1.0 + e) * y[:, None] * k  # (3.16)
     c_star = c + dc
     Cs, C0 = c_star - U_FLOW, c - U_FLOW
     half_dCC = 0.5 * (Cs[:, :, None] * Cs[:, None, :] - C0[:, :, None] * C0[:, None, :])
-    return np.concatenate([w[:, None] * dc, w[:, None] * half_dCC.reshape(-1, 9)], axis=1)
+    out[hit, :3] = y[:, None] * dc  # weight (g.k)_+ of the collision frequency (3.20)
+    out[hit, 3:] = y[:, None] * half_dCC.reshape(-1, 9)
+    return out
 
 
 @lru_cache(maxsize=None)
@@ -237,7 +241,7 @@ def test_balance_with_slip(kname):
     k, B, e, v = KS[kname], BS["rand"], E_W, V_SLIP
     res = _mc(kname, "rand", e, True)
     s = sqrt(k @ (T * np.eye(3) + B) @ k)
-    slack2 = 4 * (1 + e) ** 2 * s * (v @ v)  # generous bound on the O(v^2) terms
+    slack2 = 2 * (1 + e) ** 2 * s * (v @ v)  # bound on the O(v^2) terms (exact and code)
     for sign, key in ((1, "+"), (-1, "-")):
         _, _, S_mc, S_se, tr_mc, tr_se = res[key]
         M, F, D, bal = _code(k, B, sign * v, e)

@@ -1,0 +1,125 @@
+"""Reproduce the Chapter 5 figures (5.1, 5.2, 5.5–5.13) from declarative specifications.
+
+Each figure is a base config, a swept field and a few series that override fields.
+Captions of Figs 5.8/5.9 print ξ_nt = 90°, which by (5.8) gives β_nt = 0 and no
+motion at any θ, contradicting the text ("away from these extreme cases, slip is
+induced"); they are drawn with ξ_nt = 0 (vibrations in phase) and the choice is
+recorded in docs/reconstructions.md.
+"""
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from granmodel.parameters.problem import Problem
+from granmodel.plotting import plot_profiles, plot_sweep
+from granmodel.simulation import solve
+from granmodel.sweep import sweep
+
+BASE = {
+    "closure": "isotropic",
+    "particles": {"restitution": 0.9},
+    "bed": {"mass_holdup": 5},
+    "boundary": {"kind": "skew", "spacing_t": 0.22, "spacing_alpha": 0.22, "angle_deg": 90,
+                 "size_ratio": 1, "restitution": 0.9},
+    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 90, "phase_ntau_deg": 90},
+}
+
+
+def _config(overrides: dict) -> Problem:
+    cfg = copy.deepcopy(BASE)
+    for path, value in overrides.items():
+        section, key = path.split(".")
+        cfg[section][key] = value
+    return Problem.model_validate(cfg)
+
+
+@dataclass
+class SweepFigure:
+    """One swept field, several series; ``outputs`` maps summary key → line style."""
+
+    number: str
+    caption: str
+    path: str
+    values: list
+    series: dict
+    outputs: dict
+    xlabel: str
+    ylabel: str
+    common: dict = field(default_factory=dict)
+
+
+PHI = list(np.linspace(0.0, 90.0, 19))
+THETA = list(np.linspace(0.0, 90.0, 31))
+ALPHA = list(np.linspace(0.0, 90.0, 31))
+SPACING_SERIES = {f"Δα = {d:g}": {"boundary.spacing_alpha": d} for d in (0.22, -0.5, -1.0)}
+ENERGY_SERIES = {f"E = {E:g}": {"vibration.energy": E} for E in (9.0, 4.0, 1.0)}
+PHASE_SERIES = {f"ξnτ = {x:g}°": {"vibration.phase_ntau_deg": x} for x in (0.0, 45.0, 75.0, 90.0)}
+FIG55_COMMON = {"vibration.theta_deg": 90.0}
+SLIP_COMMON = {"vibration.phase_nt_deg": 0.0}
+
+SWEEP_FIGURES = [
+    SweepFigure("5.5", "T^1/2 at z = 0 (solid) and at the top (dashed) vs φ; Δt = .22, θ = 90°, α = 90°, E = 4",
+                "vibration.phi_deg", PHI, SPACING_SERIES, {"T_sqrt_base": "-", "T_sqrt_top": "--"},
+                "φ (deg)", r"$\mathcal{T}^{1/2}$", FIG55_COMMON),
+    SweepFigure("5.6", "ν(β_d) (solid) and ν(0) (dashed) vs φ", "vibration.phi_deg", PHI, SPACING_SERIES,
+                {"nu_max": "-", "nu_base": "--"}, "φ (deg)", r"$\nu$", FIG55_COMMON),
+    SweepFigure("5.7", "β_d (solid) and β (dashed) vs φ", "vibration.phi_deg", PHI, SPACING_SERIES,
+                {"beta_d": "-", "beta": "--"}, "φ (deg)", "height", FIG55_COMMON),
+    SweepFigure("5.8", "slip u vs θ; φ = 0, ξnt = 0 (see module note), square Δ = .22", "vibration.theta_deg",
+                THETA, ENERGY_SERIES, {"slip": "-"}, "θ (deg)", "u", SLIP_COMMON),
+    SweepFigure("5.9", "T^1/2(0) vs θ; φ = 0, ξnt = 0, square Δ = .22", "vibration.theta_deg", THETA,
+                ENERGY_SERIES, {"T_sqrt_base": "-"}, "θ (deg)", r"$\mathcal{T}^{1/2}(0)$", SLIP_COMMON),
+    SweepFigure("5.10", "slip u vs φ; θ = 54.74°, ξnt = 0, E = 4, square Δ = .22", "vibration.phi_deg", PHI,
+                PHASE_SERIES, {"slip": "-"}, "φ (deg)", "u", SLIP_COMMON),
+    SweepFigure("5.11", "direction of motion η = atan(uτ/ut) vs φ", "vibration.phi_deg", PHI, PHASE_SERIES,
+                {"slip_direction_deg": "-"}, "φ (deg)", "η (deg)", SLIP_COMMON),
+    SweepFigure("5.12", "slip u vs α; θ = 45°, φ = 0, ξnt = 0, Δt = Δα = .22", "boundary.angle_deg", ALPHA,
+                ENERGY_SERIES, {"slip": "-"}, "α (deg)", "u", {**SLIP_COMMON, "vibration.theta_deg": 45.0}),
+    SweepFigure("5.13", "direction of motion η vs α", "boundary.angle_deg", ALPHA, ENERGY_SERIES,
+                {"slip_direction_deg": "-"}, "α (deg)", "η (deg)", {**SLIP_COMMON, "vibration.theta_deg": 45.0}),
+]
+
+
+def _profile_figures(out: Path, only) -> list:
+    if only is not None and not {"5.1", "5.2"} & set(only):
+        return []
+    thetas = [90.0, 54.74, 35.26, 0.0]
+    sols = [solve(_config({"vibration.theta_deg": t})) for t in thetas]
+    labels = [f"θ = {t:g}°" for t in thetas]
+    plot_profiles(sols, labels, out / "fig5_1_5_2.png",
+                  "Figs 5.1/5.2: φ = 0, ξ = 90°, E = 4, α = 90°, Δ = .22 (dots: 99 % of m_t below)")
+    data = {lab: s.summary for lab, s in zip(labels, sols)}
+    (out / "fig5_1_5_2.json").write_text(json.dumps(data, indent=1))
+    return [lab for lab, s in zip(labels, sols) if not s.converged]
+
+
+def make_figures(out: Path, only=None, progress: bool = True) -> list:
+    """Write PNG + JSON per figure into ``out``; return the list of failed points."""
+    out.mkdir(parents=True, exist_ok=True)
+    failures = [f"5.1/5.2 {x}" for x in _profile_figures(out, only)]
+    for fig in SWEEP_FIGURES:
+        if only is not None and fig.number not in only:
+            continue
+        curves, data, styles, colors = {}, {}, {}, {}
+        for index, (label, overrides) in enumerate(fig.series.items()):
+            result = sweep(_config({**fig.common, **overrides}), fig.path, fig.values, progress=progress)
+            table = result.table()
+            failures += [f"{fig.number} {label} {fig.path}={v:g}" for v in result.failures]
+            ok = table["converged"].astype(bool)
+            for key, style in fig.outputs.items():
+                name = f"{label} {key}" if len(fig.outputs) > 1 else label
+                curves[name] = np.where(ok, table[key], np.nan)
+                styles[name], colors[name] = style, f"C{index}"
+            data[label] = {k: v.tolist() for k, v in table.items()}
+        stem = f"fig{fig.number.replace('.', '_')}"
+        plot_sweep(np.asarray(fig.values), curves, fig.xlabel, fig.ylabel, out / f"{stem}.png",
+                   f"Fig {fig.number}: {fig.caption}", styles, colors)
+        (out / f"{stem}.json").write_text(json.dumps(data, indent=1))
+    for item in failures:
+        print(f"failed: {item}")
+    return failures
