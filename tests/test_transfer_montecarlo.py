@@ -258,9 +258,15 @@ def test_balance_with_slip_odd_part(kname):
     slack3 = 4 * (1 + e) ** 2 * np.linalg.norm(v) ** 3 / s
     Mp, Fp, Dp, bp = _code(k, B, v, e)
     Mm, Fm, Dm, bm = _code(k, B, -v, e)
-    _check("1/2 Delta(CC) odd part in v", S_mc, S_se, 0.5 * (bp - bm), slack3)
     tr_code = 0.5 * ((Mp @ v + np.trace(Fp - Dp)) - (Mm @ -v + np.trace(Fm - Dm)))
-    _check("trace odd part in v", tr_mc, tr_se, tr_code, slack3)
+    errors = []
+    for args in (("1/2 Delta(CC) odd part in v", S_mc, S_se, 0.5 * (bp - bm), slack3),
+                 ("trace odd part in v", tr_mc, tr_se, tr_code, slack3)):
+        try:
+            _check(*args)
+        except AssertionError as exc:
+            errors.append(str(exc))
+    assert not errors, "\n\n".join(errors)
 
 
 # ---------------------------------------------------------------------------------------
