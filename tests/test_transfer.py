@@ -31,7 +31,8 @@ def test_F_and_D_are_symmetric_and_traces_follow_3_33_3_34(beta, T, e_w):
     np.testing.assert_allclose(D, D.T, atol=1e-12)
     K, W = SQUARE.directions, SQUARE.weights
     s = np.sqrt(T + np.einsum("qi,ij,qj->q", K, beta, K))
-    assert np.trace(D) == pytest.approx((1 + e_w) * (1 - e_w) / sqrt(2 * pi) * W @ s**3, rel=1e-10, abs=1e-14)
+    scale = float(W @ s**3)  # −(1+e_w)s³ + 2s·s² cancels to (1−e_w)s³: round-off relative to s³
+    assert np.trace(D) == pytest.approx((1 + e_w) * (1 - e_w) / sqrt(2 * pi) * scale, rel=1e-10, abs=1e-13 * scale)
 
 
 @given(beta=psd(), slip=st.tuples(st.floats(-1, 1), st.floats(-1, 1)))

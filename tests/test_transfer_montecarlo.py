@@ -32,8 +32,8 @@ the exact balance, so with the truncated F, D the balance has an O(v) error:
     exact odd part:  (1+e) (v.k) [3 (1+e) s^2 / 4 - T] kk
     code odd part:   (1+e) s^2 / 4 (v k + k v)
 
-``test_balance_with_slip_*`` check (b) at v != 0 against the code and are expected to
-fail for that reason; ``test_exact_*`` check the Monte Carlo against the exact forms above.
+``test_balance_with_slip_odd_part`` checks (b) at v != 0 against the code and is a strict
+xfail for that reason (the thesis's stated approximation, kept by granmodel); ``test_exact_*`` check the Monte Carlo against the exact forms above.
 """
 from __future__ import annotations
 
@@ -235,20 +235,8 @@ def test_trace_dissipation_no_slip_rigid_wall(e):
         assert abs(tr_mc) < 1e-12 and tr_se < 1e-12
 
 
-@pytest.mark.parametrize("kname", list(KS))
-def test_balance_with_slip(kname):
-    """(b) at v ~ 0.02 sqrt(T): MC vs the code's 1/2 (Mv + vM) + F - D, O(v^2) slack."""
-    k, B, e, v = KS[kname], BS["rand"], E_W, V_SLIP
-    res = _mc(kname, "rand", e, True)
-    s = sqrt(k @ (T * np.eye(3) + B) @ k)
-    slack2 = 2 * (1 + e) ** 2 * s * (v @ v)  # bound on the O(v^2) terms (exact and code)
-    for sign, key in ((1, "+"), (-1, "-")):
-        _, _, S_mc, S_se, tr_mc, tr_se = res[key]
-        M, F, D, bal = _code(k, B, sign * v, e)
-        _check(f"1/2 Delta(CC) ({key}v)", S_mc, S_se, bal, slack2)
-        _check(f"trace ({key}v)", tr_mc, tr_se, M @ (sign * v) + np.trace(F) - np.trace(D), slack2)
-
-
+@pytest.mark.xfail(strict=True, reason="the thesis truncates F, D at Phi = 0 ((3.29), (3.33), (3.34)) while "
+                   "the balance keeps the O(v) slip work; documented in docs/reconstructions.md")
 @pytest.mark.parametrize("kname", list(KS))
 def test_balance_with_slip_odd_part(kname):
     """(b), derivative in v: odd part of the MC balance vs odd part of the code's balance."""

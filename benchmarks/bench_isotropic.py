@@ -1,0 +1,93 @@
+"""Benchmark of the Chapter 5 solver: cold build, warm re-solve, 50-point θ sweep.
+
+Run:  python benchmarks/bench_isotropic.py   (writes benchmarks/results.json)
+Times are wall-clock medians on this machine; each line states the achieved accuracy.
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granmodel import simulation
+from granmodel.parameters.problem import Problem
+from granmodel.simulation import Simulation
+from granmodel.solvers.newton import solve_newton
+from granmodel.sweep import sweep
+
+CONFIG = {
+    "closure": "isotropic",
+    "particles": {"restitution": 0.9},
+    "bed": {"mass_holdup": 5},
+    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
+    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
+}
+
+
+def timed(fn, repeat=1):
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
+
+
+def main() -> dict:
+    problem = Problem.model_validate(CONFIG)
+    opts = problem.solver
+    simulation._compiled.cache_clear()
+    build_s, sim = timed(lambda: Simulation(problem))
+    cold_s, sol = timed(lambda: sim.solve())
+    tol, it = opts.tolerance, opts.max_iterations
+
+    # warm re-solve: new θ, Newton from the previous solution (parameters are CasADi inputs)
+    p_new = Simulation(problem.replace("vibration.theta_deg", 55.74)).p
+    warm_s, res = timed(lambda: solve_newton(sim.compiled, sol.state, p_new, tol, it), repeat=20)
+
+    # 50-point θ sweep on the compiled problem: pack parameters, Newton, chain warm starts
+    thetas = np.linspace(1.0, 89.0, 50)
+    params = [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas]
+
+    def raw_sweep():
+        x, worst = sol.state, 0.0
+        for p in params:
+            r = solve_newton(sim.compiled, x, p, tol, it)
+            worst = max(worst, r.residual if r.converged else np.inf)
+            x = r.x
+        return worst
+
+    sweep_raw_s, worst = timed(raw_sweep, repeat=3)
+    pack_s, _ = timed(lambda: [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas])
+    api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
+
+    report = {
+        "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
+                f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
+                f"{sim.n_nodes} boundary quadrature nodes",
+        "cold_build_s": build_s,
+        "cold_build_casadi_s": sim.compiled.build_time,
+        "cold_solve_s": cold_s,
+        "cold_solve_residual": sol.solver.residual,
+        "cold_solve_error_estimate": sol.solver.error_estimate,
+        "warm_resolve_s": warm_s,
+        "warm_resolve_iterations": res.iterations,
+        "warm_resolve_residual": res.residual,
+        "sweep50_newton_only_s": sweep_raw_s,
+        "sweep50_worst_residual": worst,
+        "sweep50_parameter_packing_s": pack_s,
+        "sweep50_full_api_s": api_s,
+        "sweep50_full_api_failures": len(api.failures),
+        "notes": "full-API sweep adds per point: Problem validation, collision-rule build, summary "
+                 "(heights by quadrature, density peak by root finding) and the half-mesh error estimate",
+    }
+    return report
+
+
+if __name__ == "__main__":
+    rep = main()
+    for k, v in rep.items():
+        print(f"{k:32s} {v}")
+    Path(__file__).with_name("results.json").write_text(json.dumps(rep, indent=1))
