@@ -14,6 +14,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from granmodel import registry
+from granmodel.boundaries.base import QuadratureOptions
 from granmodel.closures.base import IsotropicClosure
 from granmodel.models.isotropic_free_surface import IsotropicFreeSurface, ParameterLayout
 from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT, IsotropicOutputs
@@ -27,9 +28,14 @@ class NoSteadyStateError(ValueError):
     """The inputs admit no steady thermalised state (e.g. no dissipation anywhere)."""
 
 
-def max_rule_size(quadrature) -> int:
-    """Fixed number of quadrature nodes for every boundary (hexagonal cells: 6 edges × 2 halves)."""
-    return max(12 * quadrature.n_edge * quadrature.n_xi, quadrature.n_psi, 1)
+def compiled_rule_size(rule_size: int) -> int:
+    """Node count of the compiled problem: the rule's size rounded up to a multiple of 64.
+
+    Geometries whose rules fit the same size (e.g. every rectangular or every hexagonal
+    cell at the same quadrature resolution) share one CasADi build; padding nodes have
+    zero weight.
+    """
+    return 64 * -(-rule_size // 64)
 
 
 @lru_cache(maxsize=32)
@@ -49,6 +55,14 @@ def _compiled(closure_name, radial_name, packing_limit, boundary_kind, n_interva
     return model, compiled, base_fn
 
 
+@lru_cache(maxsize=256)
+def _collision_rule(kind: str, boundary_json: str, quadrature_json: str):
+    """Collision rules depend only on the boundary geometry: cached across a sweep."""
+    cls = registry.boundaries[kind]
+    boundary = cls(cls.Parameters.model_validate_json(boundary_json))
+    return boundary.collision_rule(QuadratureOptions.model_validate_json(quadrature_json))
+
+
 class Simulation:
     """Solve one :class:`Problem`; ``solve(warm_start=…)`` reuses a previous solution."""
 
@@ -56,16 +70,17 @@ class Simulation:
         self.problem = problem
         spec, opts = problem.closure, problem.solver
         self.boundary = registry.boundaries[problem.boundary.kind](problem.boundary)
-        self.rule = self.boundary.collision_rule(opts.quadrature)
-        self.n_nodes = max_rule_size(opts.quadrature)
+        self.rule = _collision_rule(problem.boundary.kind, problem.boundary.model_dump_json(),
+                                    opts.quadrature.model_dump_json())
+        self.n_nodes = compiled_rule_size(self.rule.size)
         key = (spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind)
         self.model, self.compiled, self.base_fn = _compiled(*key, opts.mesh_intervals, opts.degree,
                                                             opts.mesh_grading, self.n_nodes)
         self._coarse_key = key + (max(opts.mesh_intervals // 2, 4), opts.degree, opts.mesh_grading, self.n_nodes)
         self.beta = problem.beta()
         _, self.projector = self.rule.tangential_rank()
-        self.p = self.model.layout.pack(problem.bed.mass_holdup, problem.particles.restitution,
-                                        self.boundary.restitution, self.beta, self.rule, self.projector)
+        self.p = ca.DM(self.model.layout.pack(problem.bed.mass_holdup, problem.particles.restitution,
+                                              self.boundary.restitution, self.beta, self.rule, self.projector))
 
     # --- degenerate inputs ------------------------------------------------------------------
     def energy_input_capacity(self) -> float:

@@ -20,7 +20,7 @@ def psd(draw, scale=5.0):
 
 
 def rates(rule, beta, T=2.0, slip=(0.0, 0.0, 0.0), e_w=0.9):
-    r = transfer_rates((rule.directions, rule.weights), 1.0, T, beta, np.array(slip), e_w)
+    r = transfer_rates(rule, 1.0, T, beta, np.array(slip), e_w)
     return np.asarray(r.M).ravel(), np.asarray(r.F), np.asarray(r.D)
 
 

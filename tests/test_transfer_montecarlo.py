@@ -44,6 +44,7 @@ import numpy as np
 import pytest
 
 from granmodel.boundaries.transfer import transfer_rates
+from granmodel.geometry.quadrature import CollisionRule
 
 T = 1.3
 E_W = 0.8
@@ -136,7 +137,7 @@ def _mc(kname, bname, e, slip):
 
 
 def _code(k, B, v, e):
-    r = transfer_rates((np.array([k]), np.array([1.0])), 1.0, T, B, v, e)
+    r = transfer_rates(CollisionRule(np.array([k]), np.array([1.0])), 1.0, T, B, v, e)
     M = np.asarray(r.M, float).reshape(3)
     F = np.asarray(r.F, float)
     D = np.asarray(r.D, float)

@@ -5,6 +5,7 @@ third-party plugin would (see pyproject.toml).
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -35,6 +36,7 @@ def _is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
     return spacing_t <= -1.0 or spacing_alpha <= -1.0 or angle_deg == 0.0
 
 
+@lru_cache(maxsize=4096)
 def reach(spacing_t: float, spacing_alpha: float, angle_deg: float) -> float:
     """Largest horizontal distance l from a bump centre to where a flow particle can sit, (3.60)."""
     alpha = np.radians(angle_deg)

@@ -1,12 +1,23 @@
 """Transfer rates of momentum and second moment at a bumpy vibrating wall (Section 3.2).
 
 All rates are dimensionless (ρ_p = σ = 1, velocities in a = (σg)^{1/2}) and are
-written once in tensor form as sums over a collision rule (k_q, W_q), with
-W_q = (d+σ)²/(4A) dk_q, so that they serve flat, bumpy and ridged walls alike
-and accept numpy arrays or CasADi symbols.  Mean fields are evaluated at the
-wall; the flow is an isotropic Maxwellian (K = T δ, K̂ = 0) without velocity
-gradient at the wall, the case of Chapter 5.  Φ = 0 in (3.26)–(3.28), i.e. the
-lowest order in the slip as in (3.29), (3.33), (3.34).
+written once in tensor form over a collision rule (k_q, W_q), W_q = (d+σ)²/(4A) dk_q,
+so that they serve flat, bumpy and ridged walls alike and accept numpy arrays or
+CasADi symbols.  Mean fields are evaluated at the wall; the flow is an isotropic
+Maxwellian (K = T δ, K̂ = 0) without velocity gradient at the wall (Chapter 5), at
+Φ = 0 — the lowest order in the slip for F and D, first order for M, as the thesis
+states before (3.29).
+
+With s_q = (k·(Tδ+β)·k)^{1/2}, the node sums needed are the geometric moments
+μ_i = Σ W k_i, I_ilm = Σ W k_i k_l k_m (4.26), and the field-weighted
+S_ij = Σ W s k_i k_j, S³_ij = Σ W s³ k_i k_j, from which
+
+    M_i  = (1+e_w)/√π  νχ [√π/2 (T μ_i + β_lm I_ilm) + √2 S_ij v_j]               (3.29)–(3.31)
+    F_ij = (1+e_w)/√(2π) νχ (β S + S β)_ij                                           (3.33), (3.35)
+    D_ij = (1+e_w)/√(2π) νχ [−(1+e_w) S³ + 2T S + β S + S β]_ij                     (3.34), (3.36), (3.37)
+
+((1−e_w) − 2 = −(1+e_w) in (3.34)), so tr D = (1+e_w)(1−e_w)/√(2π) νχ Σ W s³:
+only inelastic wall collisions dissipate.  v = U − u is the slip (3.2).
 """
 from __future__ import annotations
 
@@ -14,6 +25,9 @@ from dataclasses import dataclass
 from math import pi, sqrt
 
 import casadi as ca
+import numpy as np
+
+from granmodel.geometry.quadrature import PAIRS, CollisionRule, RuleArrays
 
 
 @dataclass
@@ -25,38 +39,44 @@ class TransferRates:
     D: object
 
 
-def _as(x):
-    return x if isinstance(x, (ca.SX, ca.MX)) else ca.DM(x)
+def _sym3(v6):
+    """3×3 symmetric matrix from its entries in PAIRS order."""
+    rows = [[None] * 3 for _ in range(3)]
+    for a, (i, j) in enumerate(PAIRS):
+        rows[i][j] = rows[j][i] = v6[a]
+    return ca.vertcat(*[ca.horzcat(*r) for r in rows])
 
 
-def rule_sums(rule, T, beta):
-    """Per-node c_q = k·β·k, s_q = (k·(Tδ+β)·k)^{1/2} and (k·β)_q, shape (N,), (N,), (N, 3)."""
-    K = _as(rule[0])
-    kb = ca.mtimes(K, _as(beta))
-    c = ca.sum2(kb * K)
-    s = ca.sqrt(T + c)
-    return K, c, s, kb
+def _arrays(rule) -> RuleArrays:
+    if isinstance(rule, CollisionRule):
+        rule = rule.arrays()
+    if isinstance(rule, RuleArrays) and isinstance(rule.monomials, np.ndarray):
+        return RuleArrays(*(ca.DM(x) for x in (rule.monomials, rule.weights, rule.mu, rule.I3)))
+    return rule
+
+
+def field_moments(rule, T, beta):
+    """(S, S³) = (Σ W s k k, Σ W s³ k k) as 3×3 matrices; s² = T + k·β·k."""
+    r = _arrays(rule)
+    b6 = ca.vertcat(*[beta[i, j] * (1.0 if i == j else 2.0) for i, j in PAIRS])
+    s = ca.sqrt(T + ca.mtimes(r.monomials, b6))
+    ws = r.weights * s
+    return _sym3(ca.mtimes(r.monomials.T, ws)), _sym3(ca.mtimes(r.monomials.T, ws * s**2))
+
+
+def geometric_drive(rule, T, beta):
+    """T μ_i + β_lm I_ilm = Σ W k_i (T + k·β·k), the slip-free part of (3.29)."""
+    r = _arrays(rule)
+    return T * r.mu + ca.mtimes(r.I3, ca.vec(beta))
 
 
 def transfer_rates(rule, nu_chi, T, beta, slip, e_w) -> TransferRates:
-    """M_i, F_ij, D_ij of (3.29), (3.33)–(3.37); ``slip`` is v = U − u (3.2).
-
-    M_i = (1+e_w)/√π νχ Σ W k_i [√π/2 (T + k·β·k) + √2 s (v·k)]            (3.29)–(3.31)
-    F_ij = (1+e_w)/√(2π) νχ Σ W s [(k·β)_i k_j + (k·β)_j k_i]              (3.33), (3.35)
-    D_ij = (1+e_w)/√(2π) νχ Σ W [−(1+e_w) s³ k_i k_j
-                                 + s ((k·(Tδ+β))_i k_j + (k·(Tδ+β))_j k_i)]  (3.34), (3.36), (3.37)
-    so that tr D = (1+e_w)(1−e_w)/√(2π) νχ Σ W s³: only inelastic wall collisions dissipate.
-    """
-    K, c, s, kb = rule_sums(rule, T, beta)
-    W = _as(rule[1])
-    v = _as(slip)
-    vk = ca.mtimes(K, v)
-    m_node = W * (sqrt(pi) / 2 * (T + c) + sqrt(2.0) * s * vk)
-    M = (1 + e_w) / sqrt(pi) * nu_chi * ca.mtimes(K.T, m_node)
-    ws = W * s
-    sym = ca.mtimes(kb.T, K * ws)  # Σ W s (k·β)_i k_j
-    F = (1 + e_w) / sqrt(2 * pi) * nu_chi * (sym + sym.T)
-    kk = ca.mtimes(K.T, K * (W * s**3))
-    grad = T * ca.mtimes(K.T, K * ws) + sym  # Σ W s (k·(Tδ+β))_i k_j
-    D = (1 + e_w) / sqrt(2 * pi) * nu_chi * (-(1 + e_w) * kk + grad + grad.T)
+    """M_i, F_ij, D_ij of (3.29), (3.33), (3.34) at the wall (see module docstring)."""
+    beta = beta if isinstance(beta, (ca.SX, ca.MX)) else ca.DM(beta)
+    v = slip if isinstance(slip, (ca.SX, ca.MX)) else ca.DM(slip)
+    S, S3 = field_moments(rule, T, beta)
+    M = (1 + e_w) / sqrt(pi) * nu_chi * (sqrt(pi) / 2 * geometric_drive(rule, T, beta) + sqrt(2.0) * ca.mtimes(S, v))
+    bS = ca.mtimes(beta, S)
+    F = (1 + e_w) / sqrt(2 * pi) * nu_chi * (bS + bS.T)
+    D = (1 + e_w) / sqrt(2 * pi) * nu_chi * (-(1 + e_w) * S3 + 2 * T * S + bS + bS.T)
     return TransferRates(M, F, D)

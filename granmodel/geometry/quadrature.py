@@ -29,6 +29,20 @@ import numpy as np
 
 from granmodel.geometry.lattice import BumpLattice
 
+PAIRS = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]  # symmetric 3×3 storage order
+
+
+@dataclass(frozen=True)
+class RuleArrays:
+    """What the transfer rates need from a rule: per-node monomials k_i k_j (N, 6) in PAIRS
+    order and weights (N,), and the geometric moments μ_i = Σ W k_i (3,) and
+    I_ilm = Σ W k_i k_l k_m as a (3, 9) matrix acting on vec(β) (column-major)."""
+
+    monomials: object
+    weights: object
+    mu: object
+    I3: object
+
 
 @dataclass(frozen=True)
 class CollisionRule:
@@ -64,6 +78,12 @@ class CollisionRule:
         keep = vals > tol * max(1.0, float(np.max(np.abs(vals))) if vals.size else 1.0)
         proj = vecs[:, keep] @ vecs[:, keep].T
         return int(keep.sum()), proj
+
+    def arrays(self) -> RuleArrays:
+        K, W = self.directions, self.weights
+        mono = np.stack([K[:, i] * K[:, j] for i, j in PAIRS], axis=1)
+        I3 = self.moment(3)  # (i, l, m)
+        return RuleArrays(mono, W.copy(), self.moment(1), I3.transpose(0, 2, 1).reshape(3, 9))
 
     def padded(self, n: int) -> "CollisionRule":
         """Same rule with zero-weight nodes appended up to size n (fixed-size CasADi parameters)."""

@@ -18,7 +18,8 @@ The base conditions are those of Chapter 3 with the boundary's collision rule
 M and F, D once χ is eliminated, leaving
 
     q(0) = √2 m_t [f − (1 − e_w) d] / B_n,
-    f = 2 Σ W s k·β·k,  d = Σ W s³,  B_n = Σ W k_n [√π/2 (T + k·β·k) − √2 s u·k].
+    f = 2 Σ W s k·β·k,  d = Σ W s³,  B_n = Σ W k_n [√π/2 (T + k·β·k) − √2 s u·k]
+(computed through the tensor rates of granmodel.boundaries.transfer).
 """
 from __future__ import annotations
 
@@ -30,44 +31,50 @@ import numpy as np
 
 from granmodel.boundaries import transfer
 from granmodel.closures.base import IsotropicClosure
-from granmodel.geometry.quadrature import CollisionRule
+from granmodel.geometry.quadrature import PAIRS, CollisionRule, RuleArrays
 
-BETA_INDEX = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
 
 
 @dataclass(frozen=True)
 class ParameterLayout:
-    """Order of the numeric parameter vector fed to the compiled problem."""
+    """Order of the numeric parameter vector fed to the compiled problem.
+
+    [m_t, e, e_w | β (6) | rule: monomials (6N), weights (N), μ (3), I (27) | Π (3)]
+    """
 
     n_nodes: int
 
     @property
     def size(self) -> int:
-        return 3 + 6 + 4 * self.n_nodes + 3
+        return 3 + 6 + 7 * self.n_nodes + 30 + 3
 
     def pack(self, mass_holdup: float, e: float, e_w: float, beta: np.ndarray, rule: CollisionRule,
              projector: np.ndarray) -> np.ndarray:
-        rule = rule.padded(self.n_nodes)
+        arr = rule.padded(self.n_nodes).arrays()
         return np.concatenate([
             [mass_holdup, e, e_w],
-            [beta[i, j] for i, j in BETA_INDEX],
-            rule.directions.ravel(), rule.weights,
+            [beta[i, j] for i, j in PAIRS],
+            arr.monomials.ravel(order="F"), arr.weights, arr.mu, arr.I3.ravel(order="F"),
             [projector[0, 0], projector[1, 1], projector[0, 1]],
         ])
 
     def unpack(self, p):
-        """Symbolic views: m_t, e, e_w, β (3×3), rule (K, W), tangential projector Π (2×2)."""
+        """Symbolic views: m_t, e, e_w, β (3×3), rule arrays, tangential projector Π (2×2)."""
         n = self.n_nodes
         m_t, e, e_w = p[0], p[1], p[2]
         b = p[3:9]
         beta = ca.vertcat(
             ca.horzcat(b[0], b[3], b[4]), ca.horzcat(b[3], b[1], b[5]), ca.horzcat(b[4], b[5], b[2])
         )
-        K = ca.reshape(p[9:9 + 3 * n], 3, n).T
-        W = p[9 + 3 * n:9 + 4 * n]
-        q = p[9 + 4 * n:]
+        o = 9
+        mono = ca.reshape(p[o:o + 6 * n], n, 6)
+        o += 6 * n
+        weights = p[o:o + n]
+        mu = p[o + n:o + n + 3]
+        I3 = ca.reshape(p[o + n + 3:o + n + 30], 3, 9)
+        q = p[o + n + 30:]
         proj = ca.vertcat(ca.horzcat(q[0], q[2]), ca.horzcat(q[2], q[1]))
-        return m_t, e, e_w, beta, (K, W), proj
+        return m_t, e, e_w, beta, RuleArrays(mono, weights, mu, I3), proj
 
 
 class IsotropicFreeSurface:
@@ -107,12 +114,10 @@ class IsotropicFreeSurface:
         """Slip u (5.11)–(5.12), required q(0) and the rates at the base, for w(0) = w0."""
         m_t, e, e_w, beta, rule, proj = self.layout.unpack(p)
         T0 = w0**2
-        K, c, s, _ = transfer.rule_sums(rule, T0, beta)
-        W = rule[1]
-        Kt = K[:, 0:2]
-        # M_t = M_τ = 0:  Σ W s k_a (k·u) u_b = √π/(2√2) Σ W k_a (T + c),  a, b ∈ {t, τ}
-        J = ca.mtimes(Kt.T, Kt * (W * s))
-        rhs = sqrt(pi) / (2.0 * sqrt(2.0)) * ca.mtimes(Kt.T, W * (T0 + c))
+        # M_t = M_τ = 0 (5.11)–(5.12):  S_ab u_b = √π/(2√2) Σ W k_a (T + k·β·k),  a, b ∈ {t, τ}
+        S, _ = transfer.field_moments(rule, T0, beta)
+        J = S[0:2, 0:2]
+        rhs = sqrt(pi) / (2.0 * sqrt(2.0)) * transfer.geometric_drive(rule, T0, beta)[0:2]
         J_reg = ca.mtimes(proj, ca.mtimes(J, proj)) + (ca.DM.eye(2) - proj)
         u_tan = ca.solve(J_reg, ca.mtimes(proj, rhs))
         u = ca.vertcat(u_tan, 0.0)

@@ -17,15 +17,16 @@ class IsotropicOutputs:
         self.model, self.compiled, self.X, self.p = model, compiled, X, p
         self.m_t, self.e = float(p[0]), float(p[1])
         self.base = base
+        self._interp = compiled.interpolant(X)
 
     def fields(self, x):
         """w, q, ν at mass fractions x; ν solves p(ν, w²) = m_t(1 − x) exactly (Newton from the
         interpolated collocation values)."""
         x = np.asarray(x, float)
-        y = self.compiled.state_polynomial(self.X, x)
+        y, a = self._interp(x)
         w, q = y[:, 0], y[:, 1]
         pressure = self.m_t * (1.0 - x)
-        lam = self.compiled.algebraic_polynomial(self.X, x)[:, 0]
+        lam = a[:, 0]
         safe = pressure > 0
         nu = np.zeros_like(x)
         nu[safe] = self.model.refine_nu(lam[safe], pressure[safe], w[safe] ** 2, self.e)
@@ -75,7 +76,7 @@ class IsotropicOutputs:
 
     def density_peak(self) -> float:
         """Mass fraction of the maximum of ν: root of dν/dx (x = 0 if ν decreases from the base)."""
-        x = self._dense_x(24)
+        x = self._dense_x(8)
         slope = self.density_slope(x)
         down = np.nonzero((slope[:-1] > 0) & (slope[1:] <= 0))[0]
         if len(down) == 0:

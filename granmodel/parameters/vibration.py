@@ -4,6 +4,7 @@ Tensor components are ordered (t, τ, n) = (x1, x2, x3) throughout granmodel.
 """
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Union
 
 import numpy as np
@@ -14,18 +15,20 @@ from granmodel.parameters.particles import Particles
 T, TAU, N = 0, 1, 2
 
 
-def cosd(deg) -> np.ndarray:
+def cosd(deg):
     """cos of degrees, exact (0, ±1) at multiples of 90° so that ξ = 90° gives exactly no drive."""
-    deg = np.asarray(deg, float)
-    quarter = np.round(deg / 90.0)
-    exact = np.isclose(deg, 90.0 * quarter, rtol=0.0, atol=1e-12)
-    table = np.array([1.0, 0.0, -1.0, 0.0])[np.mod(quarter, 4).astype(int)]
-    return np.where(exact, table, np.cos(np.radians(deg)))
+    if np.ndim(deg) == 0:
+        deg = float(deg)
+        quarter = round(deg / 90.0)
+        if abs(deg - 90.0 * quarter) <= 1e-12:
+            return (1.0, 0.0, -1.0, 0.0)[quarter % 4]
+        return math.cos(math.radians(deg))
+    return np.vectorize(cosd, otypes=[float])(deg)
 
 
-def sind(deg) -> np.ndarray:
+def sind(deg):
     """sin of degrees, exact at multiples of 90°."""
-    return cosd(90.0 - np.asarray(deg, float))
+    return cosd(90.0 - np.asarray(deg, float)) if np.ndim(deg) else cosd(90.0 - float(deg))
 
 
 class StatisticalVibration(BaseModel):

@@ -131,28 +131,35 @@ class CollocationProblem:
                     out[:, k] *= (s - points[r]) / (points[k] - points[r])
         return out
 
-    def state_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Differential states at arbitrary x ∈ [0, 1] from the collocation polynomials."""
-        u = self.unpack(X)
-        i, s = self._locate(x)
-        values = np.concatenate([u["nodes"][:-1, None, :], u["states"]], axis=1)  # (N, d+1, ns)
-        basis = self._lagrange(self.tau, s)
-        return np.einsum("pk,pkn->pn", basis, values[i])
+    def interpolant(self, X: np.ndarray):
+        """Callable x ↦ (states (len(x), ns), algebraics (len(x), na)) from the collocation polynomials.
 
-    def algebraic_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Algebraic unknowns interpolated through the Legendre points of each interval."""
-        i, s = self._locate(x)
-        basis = self._lagrange(self.tau[1:], s)
-        return np.einsum("pk,pkn->pn", basis, self.unpack(X)["algebraic"][i])
+        States use the degree-d polynomial through the interval start and the d Legendre
+        points; algebraics the degree-(d−1) polynomial through the Legendre points.
+        """
+        u = self.unpack(X)
+        states = np.concatenate([u["nodes"][:-1, None, :], u["states"]], axis=1)  # (N, d+1, ns)
+        algebraic = u["algebraic"]
+
+        def evaluate(x):
+            i, s = self._locate(x)
+            ys = np.einsum("pk,pkn->pn", self._lagrange(self.tau, s), states[i])
+            ya = np.einsum("pk,pkn->pn", self._lagrange(self.tau[1:], s), algebraic[i])
+            return ys, ya
+
+        return evaluate
+
+    def state_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Differential states at arbitrary x ∈ [0, 1]."""
+        return self.interpolant(X)(x)[0]
 
     # --- solves ------------------------------------------------------------------------
     def rootfinder(self, tolerance: float, max_iterations: int):
-        """CasADi's compiled Newton (full steps, sparse LU): the fast path for warm starts."""
+        """CasADi's compiled full-step Newton with sparse QR ('fast_newton'): the fast path for warm starts."""
         key = (tolerance, max_iterations)
         if self._rootfinder is None or self._rootfinder[0] != key:
-            rf = ca.rootfinder("rf", "newton", {"x": self._X, "p": self._p, "g": self._R}, {
-                "abstol": tolerance, "abstolStep": 1e-14, "max_iter": max_iterations,
-                "error_on_fail": False, "linear_solver": "csparse",
+            rf = ca.rootfinder("rf", "fast_newton", {"x": self._X, "p": self._p, "g": self._R}, {
+                "abstol": tolerance, "max_iter": max_iterations, "error_on_fail": False,
             })
             self._rootfinder = (key, rf)
         return self._rootfinder[1]

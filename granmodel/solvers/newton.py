@@ -1,7 +1,7 @@
 """Newton iterations on R(X; p) = 0 with the exact sparse Jacobian.
 
-``solve_newton`` first tries CasADi's compiled full-step Newton (fast: warm
-re-solves of a sweep); if that does not converge, it falls back to a damped
+``solve_newton`` first tries CasADi's compiled full-step Newton ('fast_newton',
+sparse QR; fast for the warm re-solves of a sweep); if that does not converge, it falls back to a damped
 Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
 residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
 """
@@ -42,7 +42,7 @@ def solve_newton(problem, x0: np.ndarray, p: np.ndarray, tolerance: float, max_i
         stats = rf.stats()
         res = _norm(_residual(problem, x, p))
         if res <= tolerance:
-            return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-newton")
+            return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-fast-newton")
     return damped_newton(problem, x0, p, tolerance, max_iterations)
 
 
