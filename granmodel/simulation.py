@@ -109,22 +109,32 @@ class Simulation:
                         profiles=profiles, identities=identities)
 
     # --- initial guess ---------------------------------------------------------------------
-    def _dissipation_profile(self, x, w):
-        e, m_t = self.problem.particles.restitution, self.problem.bed.mass_holdup
-        nu = self.model.nu_from_pressure(m_t * (1.0 - x), w**2, e)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rate = np.where(nu > 0, -m_t * self.model.closure.dissipation(nu, w**2, e) / np.where(nu > 0, nu, 1), 0)
-        return nu, rate
+    def _dissipation_profile(self, x, w, m_t):
+        e = self.problem.particles.restitution
+        inside = x < 1.0
+        lam = self.model.logit_from_pressure(m_t * (1.0 - x[inside]), w[inside] ** 2, e)
+        nu_m = self.model.closure.packing_limit
+        nu, free = nu_m / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
+        rate = np.zeros_like(x)
+        rate[inside] = -m_t * self.model.closure.dissipation(nu, w[inside] ** 2, e, free) / nu
+        return rate
 
-    def initial_guess(self) -> np.ndarray:
+    def _with_mass(self, m_t: float) -> ca.DM:
+        p = ca.DM(self.p)
+        p[0] = m_t
+        return p
+
+    def initial_guess(self, m_t: float | None = None) -> np.ndarray:
         """Isothermal bed whose total dissipation matches the base supply; q from dq/dx."""
+        m_t = self.problem.bed.mass_holdup if m_t is None else m_t
+        p = self._with_mass(m_t)
         xs = 1.0 - np.linspace(0.0, 1.0, 401) ** 2  # fine near the free surface
         xs = xs[::-1]
 
         def mismatch(logw):
             w = np.exp(logw)
-            _, rate = self._dissipation_profile(xs, np.full_like(xs, w))
-            supply = float(self.base_fn(w, self.p)[1])
+            rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t)
+            supply = float(self.base_fn(w, p)[1])
             return np.log(max(supply, 1e-300)) - np.log(max(np.trapezoid(rate, xs), 1e-300))
 
         grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
@@ -132,22 +142,51 @@ class Simulation:
         sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
         logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
         w = np.exp(logw)
-        _, rate = self._dissipation_profile(xs, np.full_like(xs, w))
+        rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t)
         q_of_x = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(xs))])
         q_of_x = q_of_x[-1] - q_of_x
-        return self._pack_profile(self.compiled, lambda x: np.full_like(x, w), lambda x: np.interp(x, xs, q_of_x))
+        return self._pack_profile(self.compiled, lambda x: np.full_like(x, w), lambda x: np.interp(x, xs, q_of_x),
+                                  m_t)
 
-    def _pack_profile(self, compiled, w_of_x, q_of_x) -> np.ndarray:
-        e, m_t = self.problem.particles.restitution, self.problem.bed.mass_holdup
-        nu_m = self.model.closure.packing_limit
+    def _pack_profile(self, compiled, w_of_x, q_of_x, m_t: float | None = None) -> np.ndarray:
+        e = self.problem.particles.restitution
+        m_t = self.problem.bed.mass_holdup if m_t is None else m_t
         xn, xc = compiled.mesh, compiled.collocation_x()
-        nodes = np.stack([w_of_x(xn), q_of_x(xn)], axis=1)
+        nodes = np.stack(self.model.to_states(w_of_x(xn), q_of_x(xn)), axis=1)
         wc, qc = w_of_x(xc.ravel()), q_of_x(xc.ravel())
-        nu = self.model.nu_from_pressure(m_t * (1.0 - xc.ravel()), wc**2, e)
-        nu = np.clip(nu, 1e-300, nu_m * (1 - 1e-15))
-        lam = np.log(nu) - np.log(nu_m - nu)
-        states = np.stack([wc, qc], axis=1).reshape(xc.shape + (2,))
+        lam = self.model.logit_from_pressure(m_t * (1.0 - xc.ravel()), wc**2, e)
+        states = np.stack(self.model.to_states(wc, qc), axis=1).reshape(xc.shape + (2,))
         return compiled.pack(nodes, states, lam.reshape(xc.shape + (1,)))
+
+    def _mass_continuation(self, start: float = 1.0):
+        """Continuation in m_t from a shallow bed (easy) to the target, halving failed steps.
+
+        Deep, dissipative beds have a cold compact top whose temperature is exponentially
+        small in the mass above the thermalised layer; the isothermal cold guess is far
+        from it, a shallower converged bed is not.
+        """
+        opts = self.problem.solver
+        target = self.problem.bed.mass_holdup
+        m = min(start, 0.5 * target)
+        res = solve_newton(self.compiled, self.initial_guess(m), self._with_mass(m), opts.tolerance,
+                           opts.max_iterations, fast=False)
+        steps, factor = 0, 2.0
+        while res.converged and m < target and steps < 200:
+            m_next = min(target, m * factor)
+            trial = solve_newton(self.compiled, res.x, self._with_mass(m_next), opts.tolerance, opts.max_iterations)
+            steps += 1
+            if trial.converged:
+                res, m, factor = trial, m_next, min(2.0, factor**1.5)
+            else:
+                factor = factor**0.5
+                if factor < 1.001:
+                    break
+        if res.converged and m == target:
+            res.method, res.message = f"{res.method} + m_t continuation ({steps} steps)", ""
+            return res
+        res.converged = False
+        res.message = f"m_t continuation stopped at m_t = {m:.6g} of {target:.6g}"
+        return res
 
     # --- solve -------------------------------------------------------------------------------
     def solve(self, warm_start: Solution | None = None) -> Solution:
@@ -160,17 +199,43 @@ class Simulation:
             raise NoSteadyStateError("particles.restitution = boundary.restitution = 1: nothing dissipates the "
                                      "energy supplied by the vibration, so no steady state exists")
         opts = self.problem.solver
-        compatible = warm_start is not None and warm_start.state is not None and \
-            len(warm_start.state) == self.compiled.n_unknowns
-        x0 = warm_start.state if compatible else self.initial_guess()
+        x0 = self._warm_state(warm_start)
+        compatible = x0 is not None
+        x0 = x0 if compatible else self.initial_guess()
         result = solve_newton(self.compiled, x0, self.p, opts.tolerance, opts.max_iterations, fast=compatible)
         if not result.converged and compatible:
             result = solve_newton(self.compiled, self.initial_guess(), self.p, opts.tolerance, opts.max_iterations,
                                   fast=False)
-        return self._package(result, t0)
+        if not result.converged:
+            first = result
+            result = self._mass_continuation()
+            if not result.converged:
+                result.message = f"direct solve: {first.message}; {result.message}"
+        sol = self._package(result, t0)
+        if sol.converged and opts.error_estimate and sol.solver.error_estimate > opts.target_error \
+                and 2 * opts.mesh_intervals <= opts.max_mesh_intervals:
+            finer = Simulation(self.problem.replace("solver.mesh_intervals", 2 * opts.mesh_intervals))
+            refined = finer.solve(warm_start=sol)
+            refined.solver.message = (f"mesh refined from {opts.mesh_intervals} intervals (error estimate "
+                                      f"{sol.solver.error_estimate:.2e} > target {opts.target_error:g}) "
+                                      + refined.solver.message).strip()
+            refined.solver.wall_time_s += sol.solver.wall_time_s
+            return refined
+        return sol
+
+    def _warm_state(self, warm_start: Solution | None):
+        """Collocation unknowns from a previous solution: as is on the same mesh, else interpolated."""
+        if warm_start is None or warm_start.state is None:
+            return None
+        if len(warm_start.state) == self.compiled.n_unknowns and \
+                np.array_equal(warm_start._outputs.compiled.mesh, self.compiled.mesh):
+            return warm_start.state
+        old = warm_start._outputs
+        return self._pack_profile(self.compiled, lambda x: old.fields(x)[0], lambda x: old.fields(x)[1])
 
     def _outputs(self, compiled, X):
-        u, q0, M, F, D = self.base_fn(compiled.unpack(X)["nodes"][0, 0], self.p)
+        w0 = float(self.model.from_states(compiled.unpack(X)["nodes"][0])[0])
+        u, q0, M, F, D = self.base_fn(w0, self.p)
         base = {"u": np.asarray(u).ravel(), "q0": float(q0), "M": np.asarray(M).ravel(),
                 "F": np.asarray(F), "D": np.asarray(D)}
         return IsotropicOutputs(self.model, compiled, X, self.p, base)
@@ -178,23 +243,17 @@ class Simulation:
     def _package(self, result, t0) -> Solution:
         flags = []
         X = result.x.copy()
-        nodes = self.compiled.unpack(X)["nodes"]
-        if result.converged and not (np.all(nodes[:, 0] > 0) or np.all(nodes[:, 0] < 0)):
-            result.converged, result.message = False, "w = T^1/2 changes sign: not a physical solution"
-        if np.all(nodes[:, 0] < 0):  # the equations are even in w: report the w > 0 branch
-            u = self.compiled.unpack(X)
-            X = self.compiled.pack(u["nodes"] * [-1, 1], u["states"] * [-1, 1], u["algebraic"])
         out = self._outputs(self.compiled, X)
         summary = out.summary()
         r = np.asarray(self.compiled.residual(X, self.p)).ravel()
-        top_q = float(self.compiled.unpack(X)["nodes"][-1, 1])
+        top_q = float(self.model.from_states(self.compiled.unpack(X)["nodes"][-1])[1])
         report = SolverReport(
             converged=bool(result.converged), iterations=result.iterations, residual=float(np.max(np.abs(r))),
             mesh_points=self.compiled.n_intervals * self.compiled.degree + self.compiled.n_intervals + 1,
             mesh_intervals=self.compiled.n_intervals, degree=self.compiled.degree, method=result.method,
             wall_time_s=0.0, message=result.message,
             boundary_residuals={
-                "energy_base": abs(float(r[0])),  # ½q(0) − (M·v + F_ii − D_ii), (3.3)
+                "energy_base": abs(float(r[0])),  # [q(0) − 2(M·v + F_ii − D_ii)]/w(0), (3.3)
                 "flux_top": abs(top_q),  # q(1) = 0, (5.20)
                 "slip_t": abs(float(out.base["M"][0])) / self.problem.bed.mass_holdup,  # M_t = S_nt = 0
                 "slip_tau": abs(float(out.base["M"][1])) / self.problem.bed.mass_holdup,
@@ -215,7 +274,7 @@ class Simulation:
     def _error_estimate(self, X, summary) -> float:
         """Max relative change of the summary on a mesh with half the intervals."""
         _, coarse, _ = _compiled(*self._coarse_key)
-        poly = lambda x, k: self.compiled.state_polynomial(X, x)[:, k]
+        poly = lambda x, k: self.model.from_states(self.compiled.state_polynomial(X, x))[k]
         x0 = self._pack_profile(coarse, lambda x: poly(x, 0), lambda x: poly(x, 1))
         opts = self.problem.solver
         res = solve_newton(coarse, x0, self.p, opts.tolerance, opts.max_iterations)

@@ -528,6 +528,8 @@ def _assert_thesis_matches_voronoi(tr: Transformed, lat: BumpLattice):
     assert y.y6 == pytest.approx(y.y1, abs=1e-9)  # (3.48) phi1 = phi6
     assert y.area == pytest.approx(cell.area, rel=1e-9)
     assert y.lmax == pytest.approx(cell.vertex_radius, rel=1e-9)
+    # all six vertices lie on the circumcircle of A, B, C: [l]_max = |B| |C| |E| / (2 A)
+    assert y.lmax == pytest.approx((1 + tr.dmin) * (1 + tr.dmax) * y.e / (2 * y.area), rel=1e-9)
     # B, C and E = C - B are the Voronoi-relevant vectors
     thesis_set = sorted([1.0 + tr.dmin, 1.0 + tr.dmax, y.e])
     np.testing.assert_allclose(thesis_set, sorted(relevant_lengths(lat)), rtol=1e-9)

@@ -34,14 +34,15 @@ class IsotropicClosure(ABC):
     def packing_limit(self) -> float:
         return self.radial.packing_limit
 
+    # ``free`` = 1 − ν/ν_m, passed when known exactly (see RadialDistribution.g0)
     @abstractmethod
-    def pressure(self, nu, T, e):
+    def pressure(self, nu, T, e, free=None):
         """p with P_ij = p δ_ij."""
 
     @abstractmethod
-    def conductivity(self, nu, T, e):
+    def conductivity(self, nu, T, e, free=None):
         """κ with the flux of K_ii, Q_kii = −κ ∂T/∂x_k."""
 
     @abstractmethod
-    def dissipation(self, nu, T, e):
+    def dissipation(self, nu, T, e, free=None):
         """Γ_ii (negative: the collisional loss of tr K)."""

@@ -18,28 +18,24 @@ class IsotropicJR85(IsotropicClosure):
 
     name = "isotropic"
 
-    def F(self, nu):
+    def F(self, nu, free=None):
         """F = 1 + 1/(2(1+e)G) at e = 1: (2.31) → (5.3)."""
-        return 1.0 + 1.0 / (4.0 * self.radial.G(nu))
+        return 1.0 + 1.0 / (4.0 * self.radial.G(nu, free))
 
-    def M(self, nu):
+    def M(self, nu, free=None):
         """M of (2.48) at e = 1: 1 + (9π/32)(1 + 5/(12G))² (5.7)."""
-        return 1.0 + 9.0 * pi / 32.0 * (1.0 + 5.0 / (12.0 * self.radial.G(nu))) ** 2
+        return 1.0 + 9.0 * pi / 32.0 * (1.0 + 5.0 / (12.0 * self.radial.G(nu, free))) ** 2
 
-    def viscosity_scale(self, nu, T):
-        """μ = 4(1+e)νG T^{1/2}/(5√π) at e = 1 (2.45); ρ = ν."""
-        return 8.0 * nu * self.radial.G(nu) * T**0.5 / (5.0 * sqrt(pi))
-
-    def pressure(self, nu, T, e):
+    def pressure(self, nu, T, e, free=None):
         """(2.41)/(5.2): p = 4νGFT = νT(1 + 4G)."""
-        return nu * T * (1.0 + 4.0 * self.radial.G(nu))
+        return nu * T * (1.0 + 4.0 * self.radial.G(nu, free))
 
-    def conductivity(self, nu, T, e):
+    def conductivity(self, nu, T, e, free=None):
         """(2.47): κ = 5μM, written regular at ν → 0 (κ → (225√π/576) T^{1/2}/g_0)."""
-        g0 = self.radial.g0(nu)
+        g0 = self.radial.g0(nu, free)
         nu2M = nu**2 + 9.0 * pi / 32.0 * (nu + 5.0 / (12.0 * g0)) ** 2  # ν²M
         return 8.0 * g0 * nu2M * T**0.5 / sqrt(pi)
 
-    def dissipation(self, nu, T, e):
+    def dissipation(self, nu, T, e, free=None):
         """(2.49) without D_kk: Γ_ii = −30(1−e)μT = −48(1−e)νG T^{3/2}/√π."""
-        return -48.0 * (1.0 - e) * nu * self.radial.G(nu) * T**1.5 / sqrt(pi)
+        return -48.0 * (1.0 - e) * nu * self.radial.G(nu, free) * T**1.5 / sqrt(pi)

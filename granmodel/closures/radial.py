@@ -20,12 +20,16 @@ class RadialDistribution(ABC):
         self.packing_limit = packing_limit
 
     @abstractmethod
-    def g0(self, nu):
-        """Radial distribution function at contact."""
+    def g0(self, nu, free=None):
+        """Radial distribution function at contact.
 
-    def G(self, nu):
+        ``free`` = 1 − ν/ν_m when the caller knows it exactly (near random close packing
+        it cannot be recovered from ν in floating point); implementations may ignore it.
+        """
+
+    def G(self, nu, free=None):
         """G(ν) = ν g_0(ν)."""
-        return nu * self.g0(nu)
+        return nu * self.g0(nu, free)
 
 
 class LunSavage(RadialDistribution):
@@ -33,5 +37,7 @@ class LunSavage(RadialDistribution):
 
     name = "lun_savage"
 
-    def g0(self, nu):
-        return (1.0 - nu / self.packing_limit) ** (-2.5 * self.packing_limit)
+    def g0(self, nu, free=None):
+        if free is None:
+            free = 1.0 - nu / self.packing_limit
+        return free ** (-2.5 * self.packing_limit)

@@ -3,11 +3,15 @@
 In the mass coordinate m = ∫_0^z ν dz' (x = m/m_t ∈ [0, 1]) the normal momentum
 balance (5.1) integrates to P_nn = m_t − m with P_nn = 0 at the top (5.17), so the
 free surface sits exactly at x = 1 and the fields stay smooth up to it.  The
-unknowns are w = T^{1/2} and the flux q = Q_3ii of tr K; ν is algebraic.
+unknowns are L = ln w (w = T^{1/2}) and Q = q/w, with q = Q_3ii the flux of tr K;
+ν is algebraic.  In a cold, compact region both w and q decay exponentially with
+depth in mass (rate √(3(1−e))/ν_m), so L and Q stay polynomial-friendly where w
+and q would span many decades.
 
     algebraic   p(ν, w²) = m_t (1 − x)                     (5.1)–(5.3), (2.41)
     dw/dx = −m_t q / (2 w ν κ(ν, w²))                       (5.6): q = −κ dT/dz
     dq/dx =  m_t Γ_ii(ν, w²) / ν                            (5.4)–(5.5)
+    ⇒ dL/dx = (dw/dx)/w,  dQ/dx = (dq/dx)/w − Q dL/dx
     base:   shear-free slip M_t = M_τ = 0 → (u_t, u_τ)      (5.11)–(5.12)
             νχ from M_n = P_nn(0) = m_t                      (5.13)
             ½ q(0) = M·v + F_ii − D_ii                       (3.3) (printed (5.14) corrected)
@@ -80,9 +84,9 @@ class ParameterLayout:
 class IsotropicFreeSurface:
     """Equations of the Chapter 5 problem for a given closure and boundary class."""
 
-    n_states = 2  # w, q
+    n_states = 2  # L = ln w, Q = q / w
     n_algebraic = 1  # λ = logit(ν/ν_m)
-    state_names = ("w", "q")
+    state_names = ("ln_w", "q_over_w")
 
     def __init__(self, closure: IsotropicClosure, boundary_cls, layout: ParameterLayout):
         self.closure = closure
@@ -90,24 +94,26 @@ class IsotropicFreeSurface:
         self.layout = layout
 
     # --- fields -------------------------------------------------------------------------
-    def nu(self, lam):
-        """ν = ν_m / (1 + e^{−λ}) keeps 0 < ν < ν_m for every real λ."""
-        return self.closure.packing_limit / (1.0 + ca.exp(-lam))
+    def packing(self, lam):
+        """ν = ν_m/(1 + e^{−λ}) ∈ (0, ν_m) for every real λ, and the free fraction
+        1 − ν/ν_m = 1/(1 + e^{λ}) computed without cancellation near close packing."""
+        return self.closure.packing_limit / (1.0 + ca.exp(-lam)), 1.0 / (1.0 + ca.exp(lam))
 
     def rhs(self, x, y, lam, p):
         m_t, e = p[0], p[1]
-        w, q = y[0], y[1]
-        nu = self.nu(lam)
+        w = ca.exp(y[0])
+        Q = y[1]
+        nu, free = self.packing(lam)
         T = w**2
-        dw = -m_t * q / (2.0 * w * nu * self.closure.conductivity(nu, T, e))
-        dq = m_t * self.closure.dissipation(nu, T, e) / nu
-        return ca.vertcat(dw, dq)
+        dL = -m_t * Q / (2.0 * w * nu * self.closure.conductivity(nu, T, e, free))  # (dw/dx)/w with q = Q w
+        dq_over_w = m_t * self.closure.dissipation(nu, T, e, free) / (nu * w)
+        return ca.vertcat(dL, dq_over_w - Q * dL)
 
     def algebraic(self, x, y, lam, p):
         """log form of p(ν, T) = m_t(1 − x): well scaled down to the free surface."""
         m_t, e = p[0], p[1]
-        nu = self.nu(lam)
-        return ca.log(self.closure.pressure(nu, y[0] ** 2, e)) - ca.log(m_t * (1.0 - x))
+        nu, free = self.packing(lam)
+        return ca.log(self.closure.pressure(nu, ca.exp(2.0 * y[0]), e, free)) - ca.log(m_t * (1.0 - x))
 
     # --- boundary -----------------------------------------------------------------------
     def base_state(self, w0, p):
@@ -128,34 +134,46 @@ class IsotropicFreeSurface:
         return {"u": u, "q0": 2.0 * energy, "M": M, "F": F, "D": D, "nu_chi": nu_chi}
 
     def boundary_residual(self, y0, y1, p):
-        base = self.base_state(y0[0], p)
-        return y0[1] - base["q0"], y1[1]
+        w0 = ca.exp(y0[0])
+        return y0[1] - self.base_state(w0, p)["q0"] / w0, y1[1]
+
+    @staticmethod
+    def to_states(w, q):
+        """(L, Q) from (w, q)."""
+        return np.log(w), q / w
+
+    @staticmethod
+    def from_states(y):
+        """(w, q) from states y[..., 0:2]."""
+        w = np.exp(y[..., 0])
+        return w, y[..., 1] * w
 
     # --- numeric helpers (numpy) --------------------------------------------------------
-    def nu_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
-        """Invert p(ν, T) = pressure for ν ∈ [0, ν_m): bisection on λ = logit(ν/ν_m) (vectorised).
-
-        p is increasing in ν; 70 halvings of λ ∈ [−800, 50] resolve ν to round-off.
-        """
+    def logit_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
+        """λ = logit(ν/ν_m) solving p(ν, T) = pressure > 0: bisection on λ ∈ [−800, 80] (vectorised)."""
         pressure = np.asarray(pressure, float)
         T = np.broadcast_to(np.asarray(T, float), pressure.shape)
-        nu_m = self.closure.packing_limit
         lo = np.full(pressure.shape, -800.0)
-        hi = np.full(pressure.shape, 50.0)
+        hi = np.full(pressure.shape, 80.0)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-            for _ in range(70):
+            for _ in range(72):
                 mid = 0.5 * (lo + hi)
-                above = self.closure.pressure(nu_m / (1.0 + np.exp(-mid)), T, e) > pressure
+                above = self.log_pressure(mid, T, e) > np.log(pressure)
                 hi = np.where(above, mid, hi)
                 lo = np.where(above, lo, mid)
-            nu = nu_m / (1.0 + np.exp(-0.5 * (lo + hi)))
-        return np.where(pressure > 0, nu, 0.0)
+        return 0.5 * (lo + hi)
 
-    def refine_nu(self, lam: np.ndarray, pressure: np.ndarray, T: np.ndarray, e: float, steps: int = 4):
-        """Newton steps on log p(ν(λ), T) = log pressure from a nearby λ (e.g. interpolated)."""
-        nu_m, h = self.closure.packing_limit, 1e-30
-        for _ in range(steps):
-            z = lam + 1j * h
-            val = np.log(self.closure.pressure(nu_m / (1.0 + np.exp(-z)), T, e))
-            lam = lam - (val.real - np.log(pressure)) / (val.imag / h)
-        return nu_m / (1.0 + np.exp(-lam))
+    def log_pressure(self, lam, T, e):
+        """log p(ν(λ), T) for numpy λ (real or complex)."""
+        nu_m = self.closure.packing_limit
+        nu, free = nu_m / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
+        return np.log(self.closure.pressure(nu, T, e, free))
+
+    def refine_logit(self, lam: np.ndarray, pressure: np.ndarray, T: np.ndarray, e: float, steps: int = 4):
+        """Newton steps (complex-step derivative) on log p(ν(λ), T) = log pressure from a nearby λ."""
+        h = 1e-30
+        with np.errstate(over="ignore"):
+            for _ in range(steps):
+                val = self.log_pressure(lam + 1j * h, T, e)
+                lam = lam - (val.real - np.log(pressure)) / (val.imag / h)
+        return lam

@@ -19,26 +19,39 @@ class IsotropicOutputs:
         self.base = base
         self._interp = compiled.interpolant(X)
 
-    def fields(self, x):
-        """w, q, ν at mass fractions x; ν solves p(ν, w²) = m_t(1 − x) exactly (Newton from the
-        interpolated collocation values)."""
+    def state(self, x):
+        """w, q, ν, free fraction 1 − ν/ν_m and λ at mass fractions x (x < 1).
+
+        λ = logit(ν/ν_m) solves p(ν, w²) = m_t(1 − x) exactly (Newton from the
+        interpolated collocation values).
+        """
         x = np.asarray(x, float)
         y, a = self._interp(x)
-        w, q = y[:, 0], y[:, 1]
-        pressure = self.m_t * (1.0 - x)
-        lam = a[:, 0]
-        safe = pressure > 0
+        w, q = self.model.from_states(y)
+        lam = self.model.refine_logit(a[:, 0], self.m_t * (1.0 - x), w**2, self.e)
+        with np.errstate(over="ignore"):
+            nu = self.model.closure.packing_limit / (1.0 + np.exp(-lam))
+            free = 1.0 / (1.0 + np.exp(lam))
+        return w, q, nu, free, lam
+
+    def fields(self, x):
+        """w, q, ν at mass fractions x ∈ [0, 1] (ν = 0 at the free surface x = 1)."""
+        x = np.asarray(x, float)
+        w, q = self.model.from_states(self._interp(x)[0])
         nu = np.zeros_like(x)
-        nu[safe] = self.model.refine_nu(lam[safe], pressure[safe], w[safe] ** 2, self.e)
+        below = x < 1.0
+        nu[below] = self.state(x[below])[2]
         return w, q, nu
 
     def _h(self, x):
-        """h = m_t(1 − x)/ν = T(1 + 4G): dz/dx = h/(1 − x)."""
-        w, _, nu = self.fields(x)
-        T = w**2
-        pressure = self.model.closure.pressure(nu, T, self.e)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(nu > 0, pressure / np.where(nu > 0, nu, 1.0), T)
+        """h = m_t(1 − x)/ν = T(1 + 4G): dz/dx = h/(1 − x); h(1) = T at the free surface."""
+        x = np.asarray(x, float)
+        out = np.empty_like(x)
+        top = x >= 1.0
+        out[top] = self.model.from_states(self._interp(x[top])[0])[0] ** 2
+        w, _, nu, free, _ = self.state(x[~top])
+        out[~top] = w**2 * (1.0 + 4.0 * self.model.closure.radial.G(nu, free))
+        return out
 
     def height(self, x):
         """z(x) = ∫_0^x h/(1−x') dx', with the log singularity at x = 1 subtracted analytically."""
@@ -65,14 +78,14 @@ class IsotropicOutputs:
         return x[x <= PROFILE_TOP]
 
     def density_slope(self, x):
-        """dν/dx from differentiating p(ν, T) = m_t(1 − x), with dT/dx = −m_t q/(νκ) (5.6)."""
-        w, q, nu = self.fields(x)
+        """dν/dx from differentiating p(ν(λ), T) = m_t(1 − x), with dT/dx = −m_t q/(νκ) (5.6)."""
+        w, q, nu, free, lam = self.state(x)
         T = w**2
-        closure, h = self.model.closure, 1e-30
-        p_nu = np.imag(closure.pressure(nu + 1j * h, T, self.e)) / h  # complex step: exact
-        p_T = closure.pressure(nu, T, self.e) / T
-        dT = -self.m_t * q / (nu * closure.conductivity(nu, T, self.e))
-        return (-self.m_t - p_T * dT) / p_nu
+        h = 1e-30
+        dlogp = np.imag(self.model.log_pressure(lam + 1j * h, T, self.e)) / h  # complex step: exact
+        dT = -self.m_t * q / (nu * self.model.closure.conductivity(nu, T, self.e, free))
+        dlam = (-1.0 / (1.0 - np.asarray(x)) - dT / T) / dlogp  # p ∝ T at fixed λ
+        return nu * free * dlam
 
     def density_peak(self) -> float:
         """Mass fraction of the maximum of ν: root of dν/dx (x = 0 if ν decreases from the base)."""
@@ -122,8 +135,8 @@ class IsotropicOutputs:
         mesh = self.compiled.mesh
         a, b = mesh[:-1], mesh[1:]
         nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
-        wn, _, nun = self.fields(nodes)
-        diss = self.m_t * self.model.closure.dissipation(nun, wn**2, self.e) / nun
+        wn, _, nun, freen, _ = self.state(nodes)
+        diss = self.m_t * self.model.closure.dissipation(nun, wn**2, self.e, freen) / nun
         weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
         total_dissipation = -float(weights @ diss)
         q0 = float(self.fields(np.array([0.0]))[1][0])
