@@ -111,7 +111,8 @@ def lattice_rule(lattice: BumpLattice, size_ratio: float, n_edge: int = 8, n_xi:
     centre and parametrised linearly, so that η(s), l(s) and θ(s) = asin(l/R)
     (3.38), (3.51)–(3.54) are smooth on every piece; ξ runs over [0, θ].  The
     nearest singularity of θ (where l = R) then lies well outside each piece and
-    the rule converges exponentially (1e-10 relative with the defaults).
+    the rule converges exponentially: about 1e-9 relative on I_ijk with the defaults
+    for r >= 1 (1e-8 for small r; see docs/geometry-check.md for harder regimes).
     """
     cell = lattice.voronoi_cell()
     radius = 0.5 * (1.0 + size_ratio)
