@@ -219,6 +219,7 @@ class Simulation:
             refined.solver.message = (f"mesh refined from {opts.mesh_intervals} intervals (error estimate "
                                       f"{sol.solver.error_estimate:.2e} > target {opts.target_error:g}) "
                                       + refined.solver.message).strip()
+            refined.solver.method = f"{sol.solver.method}, then {refined.solver.method} on the refined mesh"
             refined.solver.wall_time_s += sol.solver.wall_time_s
             return refined
         return sol

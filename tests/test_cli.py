@@ -1,0 +1,52 @@
+"""Command line: solve writes the documented JSON, list/schema work, bad input exits non-zero."""
+import json
+
+import yaml
+
+from granmodel.cli import main
+from tests.conftest import FIG51
+
+
+def test_solve_writes_json_and_plot(tmp_path, capsys):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(yaml.safe_dump(FIG51))
+    out, png = tmp_path / "o.json", tmp_path / "o.png"
+    assert main(["solve", str(cfg), "--json", str(out), "--plot", str(png)]) == 0
+    data = json.loads(out.read_text())
+    assert data["summary"]["converged"] is True
+    assert set(data["solver"]) >= {"converged", "iterations", "residual", "mesh_points", "wall_time_s"}
+    assert png.stat().st_size > 10_000
+    assert "T_sqrt_base" in capsys.readouterr().out
+
+
+def test_list_shows_builtin_plugins(capsys):
+    assert main(["list"]) == 0
+    text = capsys.readouterr().out
+    for name in ("isotropic", "flat", "square", "skew", "lun_savage"):
+        assert name in text
+
+
+def test_schema_lists_every_boundary_kind(capsys):
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    kinds = {d["properties"]["kind"]["const"] for name, d in schema["$defs"].items() if name.endswith("Parameters")}
+    assert kinds == {"flat", "square", "skew"}
+
+
+def test_invalid_config_exits_with_message(tmp_path, capsys):
+    bad = json.loads(json.dumps(FIG51))
+    bad["boundary"]["spacing_t"] = bad["boundary"]["spacing_alpha"] = 0.4
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(yaml.safe_dump(bad))
+    assert main(["solve", str(cfg)]) == 1
+    assert "no-touch" in capsys.readouterr().err
+
+
+def test_sweep_prints_table_and_writes_json(tmp_path, capsys):
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text(yaml.safe_dump(FIG51))
+    out = tmp_path / "s.json"
+    assert main(["sweep", str(cfg), "--field", "vibration.theta_deg", "--values", "0:90:4", "--quiet",
+                 "--json", str(out)]) == 0
+    table = json.loads(out.read_text())["table"]
+    assert len(table["T_sqrt_base"]) == 4 and table["T_sqrt_base"][0] > table["T_sqrt_base"][-1]
