@@ -275,8 +275,12 @@ class Simulation:
     def _error_estimate(self, X, summary) -> float:
         """Max relative change of the summary on a mesh with half the intervals."""
         _, coarse, _ = _compiled(*self._coarse_key)
-        poly = lambda x, k: self.model.from_states(self.compiled.state_polynomial(X, x))[k]
-        x0 = self._pack_profile(coarse, lambda x: poly(x, 0), lambda x: poly(x, 1))
+        fine = self.compiled.interpolant(X)
+
+        def field(k):
+            return lambda x: self.model.from_states(fine(x)[0])[k]
+
+        x0 = self._pack_profile(coarse, field(0), field(1))
         opts = self.problem.solver
         res = solve_newton(coarse, x0, self.p, opts.tolerance, opts.max_iterations)
         if not res.converged:

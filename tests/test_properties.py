@@ -1,5 +1,4 @@
 """Hypothesis properties of solved problems: identities, phase and mirror symmetry, robustness."""
-import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -33,7 +33,8 @@ the exact balance, so with the truncated F, D the balance has an O(v) error:
     code odd part:   (1+e) s^2 / 4 (v k + k v)
 
 ``test_balance_with_slip_odd_part`` checks (b) at v != 0 against the code and is a strict
-xfail for that reason (the thesis's stated approximation, kept by granmodel); ``test_exact_*`` check the Monte Carlo against the exact forms above.
+xfail for that reason (the thesis's stated approximation, kept by granmodel);
+``test_exact_*`` check the Monte Carlo against the exact forms above.
 """
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ class SolverOptions(BaseModel):
     tolerance: float = Field(1e-10, gt=0.0, lt=1e-3, description="max-norm of the scaled residual")
     max_iterations: int = Field(80, ge=1, le=1000)
     error_estimate: bool = Field(True, description="also solve on a mesh of half the intervals and compare")
-    target_error: float = Field(1e-6, gt=0.0, description="refine (double the intervals) while the estimate exceeds this")
+    target_error: float = Field(1e-6, gt=0.0, description="refine (double the intervals) while the estimate exceeds")
     max_mesh_intervals: int = Field(256, ge=4, le=4000, description="refinement stops at this many intervals")
     quadrature: QuadratureOptions = QuadratureOptions()
 

@@ -149,10 +149,6 @@ class CollocationProblem:
 
         return evaluate
 
-    def state_polynomial(self, X: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Differential states at arbitrary x ∈ [0, 1]."""
-        return self.interpolant(X)(x)[0]
-
     # --- solves ------------------------------------------------------------------------
     def rootfinder(self, tolerance: float, max_iterations: int):
         """CasADi's compiled full-step Newton with sparse QR ('fast_newton'): the fast path for warm starts."""
