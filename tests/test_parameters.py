@@ -42,7 +42,7 @@ def test_square_bound_matches_circumradius_condition():
     ("particles", {"restitution": 0.0}, "greater than 0"),
     ("vibration", {"beta": [[1, 0, 2], [0, 1, 0], [2, 0, 1]]}, "positive semi-definite"),
     ("vibration", {"beta": [[1, 0, 0.1], [0, 1, 0], [0, 0, 1]]}, "symmetric"),
-    ("closure", "garzo", "registered: isotropic"),
+    ("closure", "garzo", "registered: anisotropic, dense, isotropic"),
     ("bed", {"mass_holdup": -1}, "greater than 0"),
 ])
 def test_invalid_inputs_are_rejected_with_a_clear_message(field, value, match):

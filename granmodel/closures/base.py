@@ -1,4 +1,4 @@
-"""Closure plugin interface: constitutive relations P, Q, Γ (Chapter 2)."""
+"""Closure plugin interfaces: constitutive relations P, Q, Γ (Chapter 2)."""
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
@@ -6,6 +6,7 @@ from typing import ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from granmodel.closures import tensor
 from granmodel.closures.radial import RadialDistribution
 
 
@@ -46,3 +47,39 @@ class IsotropicClosure(ABC):
     @abstractmethod
     def dissipation(self, nu, T, e, free=None):
         """Γ_ii (negative: the collisional loss of tr K)."""
+
+
+class SecondMomentClosure(ABC):
+    """Constitutive relations for the full second moment (Chapter 2), tensor valued.
+
+    Subclasses choose α, β of the flux (2.34); everything else is the shared core
+    ``granmodel.closures.tensor``.  Arguments are numpy arrays (or object arrays of
+    CasADi scalars) in the conventions documented there.
+    """
+
+    name: ClassVar[str]
+
+    def __init__(self, radial: RadialDistribution):
+        self.radial = radial
+
+    @property
+    def packing_limit(self) -> float:
+        return self.radial.packing_limit
+
+    @abstractmethod
+    def alpha_beta(self, G, e):
+        """(α, β) of the flux of second moment (2.34)."""
+
+    def pressure_tensor(self, nu, T, Khat, D, e, free=None):
+        """P_ij (2.30)."""
+        return tensor.pressure_tensor(nu, self.radial.G(nu, free), T, Khat, D, e)
+
+    def flux_of_second_moment(self, nu, T, gradT, gradKhat, e, free=None):
+        """Q_ijk (2.34)."""
+        G = self.radial.G(nu, free)
+        a, b = self.alpha_beta(G, e)
+        return tensor.flux_of_second_moment(nu, G, T, gradT, gradKhat, e, a, b)
+
+    def source_of_second_moment(self, nu, T, Khat, L, e, free=None):
+        """Γ_ij (2.37)–(2.38) with L_ij = ∂u_i/∂x_j."""
+        return tensor.source_of_second_moment(nu, self.radial.G(nu, free), T, Khat, L, e)

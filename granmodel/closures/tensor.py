@@ -14,9 +14,18 @@ from __future__ import annotations
 
 from math import pi, sqrt
 
+import casadi as ca
 import numpy as np
 
 I3 = np.eye(3)
+
+
+def as_sx(A):
+    """A 2-index result as a CasADi SX matrix (results may come back as SX or object arrays)."""
+    if isinstance(A, ca.SX):
+        return A
+    A = np.asarray(A, dtype=object)
+    return ca.vertcat(*[ca.horzcat(*[ca.SX(a) for a in row]) for row in A])
 
 
 def _dev(A):
@@ -167,13 +176,13 @@ def dissipation_per_inelasticity(nu, G, T, e):
 # --- nearly elastic reductions (Section 2.3) -----------------------------------------------
 def nearly_elastic_khat(G, T, D, e):
     """K̂_ij from \\hat D_ij to lowest order (2.43), replacing the deviatoric balance."""
-    return -sqrt(pi) * (3.0 * e - 1.0) / (6.0 * (3.0 - e)) * (
-        1.0 + 5.0 / (2.0 * (3.0 * e - 1.0) * (1.0 + e) * G)) * T**0.5 * _dev(D)
+    return -sqrt(pi) / (6.0 * (3.0 - e)) * (
+        (3.0 * e - 1.0) + 5.0 / (2.0 * (1.0 + e) * G)) * T**0.5 * _dev(D)  # (3e−1) multiplied through
 
 
 def nearly_elastic_viscosity(nu, G, T, e):
     """μ (2.45) and E (2.46): the shear viscosity is μE."""
     mu = 4.0 * (1.0 + e) * nu * G * T**0.5 / (5.0 * sqrt(pi))
-    E = 1.0 + pi * (3.0 * e - 1.0) / (12.0 * (3.0 - e)) * (1.0 + 5.0 / (4.0 * (1.0 + e) * G)) * (
-        1.0 + 5.0 / (2.0 * (3.0 * e - 1.0) * (1.0 + e) * G))
+    E = 1.0 + pi / (12.0 * (3.0 - e)) * (1.0 + 5.0 / (4.0 * (1.0 + e) * G)) * (
+        (3.0 * e - 1.0) + 5.0 / (2.0 * (1.0 + e) * G))
     return mu, E

@@ -1,0 +1,156 @@
+"""Tensor constitutive core (Chapter 2): symmetries, traces, frame indifference, limits, printed forms."""
+from math import pi, sqrt
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from granmodel.closures import tensor
+from granmodel.closures.anisotropic import AnisotropicKhat, DenseLimit
+from granmodel.closures.isotropic import IsotropicJR85
+from granmodel.closures.radial import LunSavage
+
+floats = st.floats(-1.0, 1.0)
+radial = LunSavage(0.65)
+
+
+@st.composite
+def states(draw):
+    nu = draw(st.floats(0.01, 0.6))
+    T = draw(st.floats(0.1, 5.0))
+    e = draw(st.floats(0.3, 1.0))
+    m = np.array(draw(st.lists(floats, min_size=9, max_size=9))).reshape(3, 3)
+    Khat = 0.2 * T * tensor._dev(tensor._sym(m))
+    L = np.array(draw(st.lists(floats, min_size=9, max_size=9))).reshape(3, 3)
+    gradT = np.array(draw(st.lists(floats, min_size=3, max_size=3)))
+    g = np.array(draw(st.lists(floats, min_size=27, max_size=27))).reshape(3, 3, 3)
+    gradKhat = 0.5 * (g + g.transpose(0, 2, 1))
+    gradKhat -= np.einsum("imm->i", gradKhat)[:, None, None] * np.eye(3) / 3.0
+    return nu, radial.G(nu), T, Khat, L, gradT, gradKhat, e
+
+
+@st.composite
+def rotations(draw):
+    q = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
+    if np.linalg.norm(q) < 1e-3:
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+    a, b, c, d = q / np.linalg.norm(q)
+    return np.array([[a*a+b*b-c*c-d*d, 2*(b*c-a*d), 2*(b*d+a*c)],
+                     [2*(b*c+a*d), a*a-b*b+c*c-d*d, 2*(c*d-a*b)],
+                     [2*(b*d-a*c), 2*(c*d+a*b), a*a-b*b-c*c+d*d]])
+
+
+def all_parts(s):
+    nu, G, T, Khat, L, gradT, gradKhat, e = s
+    D = tensor._sym(L)
+    return {
+        "P": tensor.pressure_tensor(nu, G, T, Khat, D, e),
+        "gamma": tensor.gamma_source(nu, G, T, Khat, D, e),
+        "Gamma": tensor.source_of_second_moment(nu, G, T, Khat, L, e),
+        "Q": tensor.flux_of_second_moment(nu, G, T, gradT, gradKhat, e,
+                                          tensor.alpha_coefficient(G, e), tensor.beta_coefficient(G, e)),
+        "K3": tensor.third_moment(G, T, gradT, e),
+    }
+
+
+@given(states())
+def test_symmetries_and_traces(s):
+    out = all_parts(s)
+    for key in ("P", "gamma", "Gamma"):
+        np.testing.assert_allclose(out[key], out[key].T, atol=1e-12)
+    np.testing.assert_allclose(out["Q"], out["Q"].transpose(0, 2, 1), atol=1e-12)  # Q_ijk = Q_ikj
+    K3 = out["K3"]
+    for perm in [(1, 0, 2), (0, 2, 1), (2, 1, 0)]:
+        np.testing.assert_allclose(K3, K3.transpose(perm), atol=1e-12)  # fully symmetric
+    nu, G, T, Khat, L, gradT, gradKhat, e = s
+    D = tensor._sym(L)
+    for A in (D @ D, Khat @ Khat, 0.5 * (Khat @ D + D @ Khat)):
+        assert np.trace(tensor._dev(A)) == pytest.approx(0.0, abs=1e-12)  # deviatoric pieces of (2.38)
+
+
+@given(states(), rotations())
+def test_frame_indifference(s, R):
+    nu, G, T, Khat, L, gradT, gradKhat, e = s
+    rotated = (nu, G, T, R @ Khat @ R.T, R @ L @ R.T, R @ gradT,
+               np.einsum("ia,jb,kc,abc->ijk", R, R, R, gradKhat), e)
+    a, b = all_parts(s), all_parts(rotated)
+    for key in ("P", "gamma", "Gamma"):
+        np.testing.assert_allclose(b[key], R @ a[key] @ R.T, atol=1e-9)
+    for key in ("Q", "K3"):
+        np.testing.assert_allclose(b[key], np.einsum("ia,jb,kc,abc->ijk", R, R, R, a[key]), atol=1e-9)
+
+
+@given(st.floats(0.01, 0.6), st.floats(0.1, 5.0), st.floats(0.3, 1.0),
+       st.lists(floats, min_size=3, max_size=3))
+def test_isotropic_limit(nu, T, e, grad):
+    G, gradT, Z = radial.G(nu), np.array(grad), np.zeros((3, 3))
+    P = tensor.pressure_tensor(nu, G, T, Z, Z, e)
+    np.testing.assert_allclose(P, tensor.isotropic_pressure(nu, G, T, e) * np.eye(3), rtol=1e-12)
+    assert P[0, 0] == pytest.approx(nu * T * (1 + 2 * (1 + e) * G), rel=1e-12)
+    Q = tensor.flux_of_second_moment(nu, G, T, gradT, np.zeros((3, 3, 3)), e,
+                                     tensor.alpha_coefficient(G, e), tensor.beta_coefficient(G, e))
+    np.testing.assert_allclose(np.einsum("kii->k", Q), -tensor.isotropic_conductivity(nu, G, T, e) * gradT,
+                               rtol=1e-10, atol=1e-14)
+    gam = tensor.gamma_source(nu, G, T, Z, Z, e)
+    np.testing.assert_allclose(gam, gam[0, 0] * np.eye(3), atol=1e-14)
+    assert np.trace(gam) == pytest.approx((1 - e) * tensor.dissipation_per_inelasticity(nu, G, T, e),
+                                          rel=1e-12, abs=1e-15)
+
+
+@given(st.floats(0.01, 0.6), st.floats(0.1, 5.0))
+def test_elastic_dissipation_vanishes_when_isotropic(nu, T):
+    Z = np.zeros((3, 3))
+    assert np.trace(tensor.gamma_source(nu, radial.G(nu), T, Z, Z, 1.0)) == 0.0
+
+
+@given(st.floats(0.01, 0.6), st.floats(0.1, 5.0))
+def test_isotropic_closure_consumes_the_core(nu, T):
+    iso = IsotropicJR85(radial)
+    G = radial.G(nu)
+    assert iso.pressure(nu, T, 0.8) == pytest.approx(tensor.pressure_tensor(nu, G, T, np.zeros((3, 3)),
+                                                                            np.zeros((3, 3)), 1.0)[2, 2])
+
+
+@given(states())
+def test_nearly_elastic_khat_balances_2_40(s):
+    """(2.43) solves (2.40) with P from (2.41) and the linear part of Γ̂ (2.42)."""
+    nu, G, T, _, L, _, _, e = s
+    D = tensor._sym(L)
+    Dh = tensor._dev(D)
+    Khat = tensor.nearly_elastic_khat(G, T, D, e)
+    p = 2 * (1 + e) * nu * G * tensor.F_coefficient(G, e) * T
+    gamma_hat = 12 * (1 + e) * nu * G * T**1.5 / 5 * ((2 - e) / sqrt(T) * Dh - 2 * (3 - e) / (sqrt(pi) * T) * Khat)
+    np.testing.assert_allclose(-2 * p * Dh + gamma_hat, 0.0, atol=1e-10)
+    # (2.44)–(2.46): with that K̂ the deviatoric pressure is −2μE D̂
+    mu, E = tensor.nearly_elastic_viscosity(nu, G, T, e)
+    Ptr = tensor.pressure_tensor(nu, G, T, Khat, Dh, e)
+    np.testing.assert_allclose(tensor._dev(Ptr), -2 * mu * E * Dh, rtol=1e-9, atol=1e-12)
+
+
+def test_core_accepts_casadi_symbols():
+    x = ca.SX.sym("x", 6)
+    Khat = np.array([[x[0], x[3], 0], [x[3], x[1], 0], [0, 0, -x[0] - x[1]]], dtype=object)
+    L = np.array([[0, x[2], 0], [0, 0, 0], [0, 0, 0]], dtype=object)
+    T = x[4]
+    G = radial.G(x[5])
+    Gam = tensor.source_of_second_moment(x[5], G, T, Khat, L, 0.8)
+    f = ca.Function("f", [x], [ca.vec(tensor.as_sx(Gam))])
+    vals = np.array([0.1, -0.05, 0.3, 0.02, 1.2, 0.4])
+    Kh = np.array([[0.1, 0.02, 0], [0.02, -0.05, 0], [0, 0, -0.05]])
+    Ln = np.array([[0, 0.3, 0], [0, 0, 0], [0, 0, 0]])
+    ref = tensor.source_of_second_moment(0.4, radial.G(0.4), 1.2, Kh, Ln, 0.8)
+    np.testing.assert_allclose(np.asarray(f(vals)).reshape(3, 3), ref, rtol=1e-12)
+
+
+def test_dense_and_anisotropic_closures_differ_only_in_alpha_beta():
+    a, d = AnisotropicKhat(radial), DenseLimit(radial)
+    gradT = np.array([0.0, 0.0, 1.0])
+    Qa = a.flux_of_second_moment(0.3, 1.0, gradT, np.zeros((3, 3, 3)), 0.9)
+    Qd = d.flux_of_second_moment(0.3, 1.0, gradT, np.zeros((3, 3, 3)), 0.9)
+    G = radial.G(0.3)
+    assert Qa[2, 2, 2] / Qd[2, 2, 2] == pytest.approx(
+        (tensor.alpha_coefficient(G, 0.9) + 2 * tensor.beta_coefficient(G, 0.9)) / 3)
+    np.testing.assert_allclose(a.pressure_tensor(0.3, 1.0, np.zeros((3, 3)), np.zeros((3, 3)), 0.9),
+                               d.pressure_tensor(0.3, 1.0, np.zeros((3, 3)), np.zeros((3, 3)), 0.9))
