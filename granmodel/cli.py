@@ -1,4 +1,4 @@
-"""Command line: granmodel demo | solve | sweep | figures | list | schema."""
+"""Command line: granmodel demo | solve | sweep | relax | shear | figures | list | schema."""
 from __future__ import annotations
 
 import argparse
@@ -97,6 +97,52 @@ def cmd_figures(args) -> int:
     return 2 if failures else 0
 
 
+def cmd_relax(args) -> int:
+    from granmodel.homogeneous.relaxation import relax
+
+    k = [float(v) for v in args.kappa0.split(",")]
+    if len(k) != 6:
+        raise ValueError("--kappa0 takes six numbers: k11,k22,k33,k12,k13,k23")
+    kappa0 = np.array([[k[0], k[3], k[4]], [k[3], k[1], k[5]], [k[4], k[5], k[2]]])
+    r = relax(args.restitution, kappa0, args.s_end)
+    print(f"e = {r.e:g}: τ(s_end) = {r.tau[-1]:.6g} (closed form {r.tau_closed[-1]:.6g}); "
+          f"κ(s_end) diagonal {np.round(np.diag(r.kappa[-1]), 6).tolist()}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r.to_dict(), indent=1))
+    if args.plot:
+        from granmodel.plotting import plot_sweep
+
+        curves = {"τ": r.tau, "κ11": r.kappa[:, 0, 0], "κ22": r.kappa[:, 1, 1], "κ33": r.kappa[:, 2, 2],
+                  "κ12": r.kappa[:, 0, 1], "τ (2.57)": r.tau_closed}
+        plot_sweep(r.s, curves, "s", "κ", args.plot, f"relaxation, e = {r.e:g}", {"τ (2.57)": "--"})
+    return 0
+
+
+def cmd_shear(args) -> int:
+    from granmodel.closures.radial import LunSavage
+    from granmodel.homogeneous.shear import shear_curve
+
+    nus = _parse_values(args.nu)
+    radial = LunSavage()
+    states = shear_curve(args.restitution, nus, radial)
+    rows = []
+    print(f"{'nu':>8s} {'R':>10s} {'k12':>10s} {'xi':>10s} {'eta':>10s} {'p11/p22':>10s} {'p33/p22':>10s} converged")
+    for s in states:
+        p = s.pressures(float(radial.G(s.nu)))
+        rows.append({"nu": s.nu, "R": s.R, "k12": s.k12, "xi": s.xi, "eta": s.eta, **p, "converged": s.converged,
+                     "residual": s.residual})
+        print(f"{s.nu:8.4f} {s.R:10.6f} {s.k12:10.6f} {s.xi:10.6f} {s.eta:10.6f} "
+              f"{p['p11'] / p['p22']:10.6f} {p['p33'] / p['p22']:10.6f} {s.converged}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1, default=float))
+    if args.plot:
+        from granmodel.plotting import plot_sweep
+
+        plot_sweep(np.array(nus), {"R": np.array([r["R"] for r in rows])}, "ν", "R", args.plot,
+                   f"homogeneous shear, e = {args.restitution:g}")
+    return 0 if all(s.converged for s in states) else 2
+
+
 def cmd_list(args) -> int:
     from granmodel import registry
 
@@ -134,11 +180,24 @@ def main(argv=None) -> int:
     p.add_argument("--plot")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_sweep)
-    p = sub.add_parser("figures", help="reproduce the thesis figures of Chapter 5")
+    p = sub.add_parser("figures", help="reproduce the thesis figures of Chapters 2 and 5")
     p.add_argument("--out", default="figures")
-    p.add_argument("--only", help="comma-separated figure numbers, e.g. 5.1,5.8")
+    p.add_argument("--only", help="comma-separated figure numbers, e.g. 2.9,5.1,5.8")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_figures)
+    p = sub.add_parser("relax", help="relaxation of a homogeneous anisotropic state (Section 2.4)")
+    p.add_argument("--restitution", type=float, required=True)
+    p.add_argument("--kappa0", default="3,0,0,0,0,0", help="k11,k22,k33,k12,k13,k23 with trace 3")
+    p.add_argument("--s-end", type=float, default=0.3)
+    p.add_argument("--json")
+    p.add_argument("--plot")
+    p.set_defaults(func=cmd_relax)
+    p = sub.add_parser("shear", help="steady homogeneous shear (Section 2.5)")
+    p.add_argument("--restitution", type=float, required=True)
+    p.add_argument("--nu", default="0.05:0.6:12", help="solid fraction(s): value, list or start:stop:count")
+    p.add_argument("--json")
+    p.add_argument("--plot")
+    p.set_defaults(func=cmd_shear)
     sub.add_parser("list", help="registered closures, boundaries, radial distributions").set_defaults(func=cmd_list)
     sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
     args = parser.parse_args(argv)

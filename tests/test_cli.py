@@ -50,3 +50,21 @@ def test_sweep_prints_table_and_writes_json(tmp_path, capsys):
                  "--json", str(out)]) == 0
     table = json.loads(out.read_text())["table"]
     assert len(table["T_sqrt_base"]) == 4 and table["T_sqrt_base"][0] > table["T_sqrt_base"][-1]
+
+
+def test_relax_and_shear_commands(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["relax", "--restitution", "0.8", "--json", str(out), "--plot", str(tmp_path / "r.png")]) == 0
+    data = json.loads(out.read_text())
+    assert data["tau"][0] == 1.0 and data["tau"][-1] < 1.0
+    assert main(["shear", "--restitution", "0.8", "--nu", "0.1,0.3", "--json", str(tmp_path / "s.json")]) == 0
+    rows = json.loads((tmp_path / "s.json").read_text())
+    assert rows[1]["R"] > rows[0]["R"] and all(r["converged"] for r in rows)
+    assert main(["relax", "--restitution", "0.8", "--kappa0", "1,1,2,0,0,0"]) == 1  # trace ≠ 3
+    assert "tr/3 = 1" in capsys.readouterr().err
+
+
+def test_figures_command_writes_selected_figures(tmp_path):
+    assert main(["figures", "--out", str(tmp_path), "--only", "2.1,2.9", "--quiet"]) == 0
+    assert (tmp_path / "fig2_1.png").exists() and (tmp_path / "fig2_9.json").exists()
+    assert not (tmp_path / "fig5_8.png").exists()

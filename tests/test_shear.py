@@ -18,7 +18,8 @@ def printed_residuals(s, G):
     return np.array([
         -4 * R**2 + 10 * SQ * H * k * R - 3 * (1 - e) * (-20 - R**2 + 2 * SQ * k * R - 2 * (3 * xi**2 + eta**2 + k**2)),
         -35 * SQ * R * eta / G + 70 * SQ * (1 + e) * (F + H * xi) * R
-        - 6 * (1 + e) * (7 * SQ * (2 - e) * R - 28 * (3 - e) * k + 2 * SQ * (5 - 2 * e) * R * xi - 8 * (3 - e) * k * xi),
+        - 6 * (1 + e) * (7 * SQ * (2 - e) * R - 28 * (3 - e) * k + 2 * SQ * (5 - 2 * e) * R * xi
+                         - 8 * (3 - e) * k * xi),
         -14 * R**2 + 35 * SQ * H * k * R
         - (-252 * (3 - e) * xi - 6 * (2 - e) * R**2 + 6 * SQ * (5 - 2 * e) * k * R
            + 12 * (3 - e) * (3 * xi**2 - eta**2 - 2 * k**2)),
@@ -101,3 +102,9 @@ def test_section_2_5_qualitative_claims():
 def test_elastic_shear_is_rejected():
     with pytest.raises(ValueError, match="e < 1"):
         solve_shear(0.3, 1.0)
+
+
+def test_particles_model_is_accepted():
+    from granmodel.parameters.particles import Particles
+
+    assert solve_shear(0.3, Particles(restitution=0.8)).R == pytest.approx(solve_shear(0.3, 0.8).R)

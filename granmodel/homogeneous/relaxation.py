@@ -14,6 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from granmodel.closures import tensor
+from granmodel.homogeneous import restitution
 
 _IDX = [(0, 0), (1, 1), (0, 1), (0, 2), (1, 2)]  # independent entries of κ̂ (κ̂33 = −κ̂11 − κ̂22)
 
@@ -68,8 +69,12 @@ def closed_form(e: float, kappa0: np.ndarray, s: np.ndarray):
     return tau, kappa
 
 
-def relax(e: float, kappa0, s_end: float = 0.3, n: int = 121) -> Relaxation:
-    """Integrate the full nonlinear equations from κ(0) (normalised so that τ(0) = 1)."""
+def relax(particles, kappa0, s_end: float = 0.3, n: int = 121) -> Relaxation:
+    """Integrate the full nonlinear equations from κ(0) (normalised so that τ(0) = 1).
+
+    ``particles`` is a :class:`~granmodel.parameters.particles.Particles` or the restitution e.
+    """
+    e = restitution(particles)
     kappa0 = np.asarray(kappa0, float)
     if not np.allclose(kappa0, kappa0.T):
         raise ValueError("kappa0 must be symmetric")

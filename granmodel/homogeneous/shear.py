@@ -11,6 +11,7 @@ re-derived from the same equations with sympy in :func:`series_coefficients`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from math import pi, sqrt
 
 import numpy as np
@@ -19,6 +20,7 @@ from scipy.optimize import fsolve
 
 from granmodel.closures import tensor
 from granmodel.closures.radial import LunSavage, RadialDistribution
+from granmodel.homogeneous import restitution
 
 
 def _state(R, k12, xi, eta):
@@ -71,8 +73,9 @@ def leading_order_guess(G: float, e: float):
     return np.array([R1 * eps, k1 * eps, xi2 * eps**2, eta2 * eps**2])
 
 
-def solve_shear(nu: float, e: float, radial: RadialDistribution | None = None, guess=None) -> ShearState:
-    """Solve the four balances for (R, k12, ξ, η) at given ν and e < 1."""
+def solve_shear(nu: float, particles, radial: RadialDistribution | None = None, guess=None) -> ShearState:
+    """Solve the four balances for (R, k12, ξ, η) at given ν and e < 1 (``particles``: Particles or e)."""
+    e = restitution(particles)
     if not 0.0 <= e < 1.0:
         raise ValueError(f"homogeneous shear needs 0 <= e < 1 (no steady state for e = 1), got {e}")
     radial = radial or LunSavage()
@@ -83,18 +86,18 @@ def solve_shear(nu: float, e: float, radial: RadialDistribution | None = None, g
         r = residuals(x, G, e)
         return [r[0] + r[1] + r[2], r[0] - r[1], r[0] + r[1] - 2 * r[2], r[3]]
 
-    x, info, ier, msg = fsolve(eqs, x0, full_output=True, xtol=1e-13)
+    x = fsolve(eqs, x0, xtol=1e-13)
     res = float(np.max(np.abs(residuals(x, G, e))))
     if x[0] < 0:  # the balances are invariant under (R, k12) → (−R, −k12)
         x[0], x[1] = -x[0], -x[1]
-    return ShearState(nu, e, *map(float, x), converged=bool(ier == 1 and res < 1e-10), residual=res)
+    return ShearState(nu, e, *map(float, x), converged=bool(res < 1e-10), residual=res)
 
 
-def shear_curve(e: float, nus, radial: RadialDistribution | None = None) -> list:
+def shear_curve(particles, nus, radial: RadialDistribution | None = None) -> list:
     """Exact states along ν, each started from the previous one (continuation)."""
     out, guess = [], None
     for nu in nus:
-        state = solve_shear(float(nu), e, radial, guess)
+        state = solve_shear(float(nu), particles, radial, guess)
         out.append(state)
         if state.converged:
             guess = [state.R, state.k12, state.xi, state.eta]
@@ -105,42 +108,54 @@ def shear_curve(e: float, nus, radial: RadialDistribution | None = None) -> list
 ORDERS = {"R": (1, 3), "k12": (1, 3), "xi": (2, 4), "eta": (2, 4)}
 
 
+@lru_cache(maxsize=1)
+def _series_equations():
+    """Order-by-order equations of the series, derived once with G symbolic and lambdified.
+
+    The series are substituted into the four balances with e = 1 − ε²; denominators
+    (powers of 1 + e, nonzero at ε = 0) are cleared and the coefficients of ε^n kept:
+    energy and normal-stress balances at ε², ε⁴, the 12-balance at ε, ε³.
+    """
+    eps, G = sp.Symbol("epsilon"), sp.Symbol("G", positive=True)
+    c = {name: [sp.Symbol(f"{name}{o}") for o in orders] for name, orders in ORDERS.items()}
+    series = {name: sum(sym * eps**o for sym, o in zip(c[name], ORDERS[name])) for name in ORDERS}
+    Khat, L = _state(series["R"], series["k12"], series["xi"], series["eta"])
+    rate = tensor.second_moment_rate(1, G, 1, np.array(Khat, dtype=object), np.array(L, dtype=object), 1 - eps**2)
+    eqs = [rate[0, 0] + rate[1, 1] + rate[2, 2], rate[0, 0] - rate[1, 1],
+           rate[0, 0] + rate[1, 1] - 2 * rate[2, 2], rate[0, 1]]
+    polys = [sp.Poly(sp.fraction(sp.together(sp.expand(eq)))[0], eps) for eq in eqs]
+    low = [polys[0].coeff_monomial(eps**2), polys[3].coeff_monomial(eps), polys[2].coeff_monomial(eps**2),
+           polys[1].coeff_monomial(eps**2)]
+    high = [polys[0].coeff_monomial(eps**4), polys[3].coeff_monomial(eps**3), polys[2].coeff_monomial(eps**4),
+            polys[1].coeff_monomial(eps**4)]
+    lo_vars = [c["R"][0], c["k12"][0], c["xi"][0], c["eta"][0]]
+    hi_vars = [c["R"][1], c["k12"][1], c["xi"][1], c["eta"][1]]
+    low_fn = sp.lambdify([G, lo_vars], low, "numpy")
+    # high orders are linear in hi_vars: A(G, lo) hi = b(G, lo)
+    A = sp.Matrix([[sp.diff(h, v) for v in hi_vars] for h in high])
+    b = sp.Matrix([-h.subs({v: 0 for v in hi_vars}) for h in high])
+    lin_fn = sp.lambdify([G, lo_vars], [A, b], "numpy")
+    return low_fn, lin_fn
+
+
 def series_coefficients(G: float) -> dict:
     """R1, R3, k1, k3, ξ2, ξ4, η2, η4 of (2.66)–(2.69) at the value G, from our balances.
 
-    The series are substituted into the four balances with e = 1 − ε²; the coefficients
-    of ε^n are set to zero order by order (lowest orders: a nonlinear system for
-    R1, k1, ξ2, η2 solved from the printed leading-order values; next orders: linear).
+    Lowest orders: a nonlinear system for (R1, k1, ξ2, η2), solved from the printed
+    leading-order values (sign of R fixed positive); next orders: a linear system.
     """
-    eps = sp.Symbol("epsilon")
-    c = {name: [sp.Symbol(f"{name}{o}") for o in orders] for name, orders in ORDERS.items()}
-    series = {name: sum(sym * eps**o for sym, o in zip(c[name], ORDERS[name])) for name in ORDERS}
-    e = 1 - eps**2
-    R, k12, xi, eta = series["R"], series["k12"], series["xi"], series["eta"]
-    Khat, L = _state(R, k12, xi, eta)
-    Khat = np.array(Khat, dtype=object)
-    L = np.array(L, dtype=object)
-    rate = tensor.second_moment_rate(1, sp.Float(G), 1, Khat, L, e)
-    eqs = [rate[0, 0] + rate[1, 1] + rate[2, 2], rate[0, 0] - rate[1, 1],
-           rate[0, 0] + rate[1, 1] - 2 * rate[2, 2], rate[0, 1]]
-    # F, H carry 1/(1+e): clear denominators (nonzero at ε = 0, so each order is equivalent)
-    polys = [sp.Poly(sp.fraction(sp.together(sp.expand(eq)))[0], eps) for eq in eqs]
-
-    def coeff(poly, n):
-        return poly.coeff_monomial(eps**n)
-
-    # lowest orders: energy and 12-balance at ε², the two normal-stress balances at ε²
-    low = [coeff(polys[0], 2), coeff(polys[3], 1), coeff(polys[2], 2), coeff(polys[1], 2)]
-    unknown_low = [c["R"][0], c["k12"][0], c["xi"][0], c["eta"][0]]
+    low_fn, lin_fn = _series_equations()
     start = leading_order_guess(G, 1.0 - 1e-12) / np.array([1e-6, 1e-6, 1e-12, 1e-12])
-    sol_low = sp.nsolve(low, unknown_low, list(start), tol=1e-24, prec=40)
-    values = dict(zip(unknown_low, [float(v) for v in sol_low]))
-    high = [coeff(polys[0], 4), coeff(polys[3], 3), coeff(polys[2], 4), coeff(polys[1], 4)]
-    high = [h.subs(values) for h in high]
-    unknown_high = [c["R"][1], c["k12"][1], c["xi"][1], c["eta"][1]]
-    sol_high = sp.solve(high, unknown_high, dict=True)[0]
-    values.update({k: float(v) for k, v in sol_high.items()})
-    return {str(k): v for k, v in values.items()}
+    lo = fsolve(lambda v: low_fn(G, v), start, xtol=1e-13)
+    res = float(np.max(np.abs(low_fn(G, lo))))
+    if not res < 1e-9:
+        raise RuntimeError(f"series leading order did not converge at G = {G} (residual {res:.2e})")
+    if lo[0] < 0:
+        lo[0], lo[1] = -lo[0], -lo[1]
+    A, b = lin_fn(G, lo)
+    hi = np.linalg.solve(np.asarray(A, float), np.asarray(b, float).ravel())
+    names = ["R1", "k121", "xi2", "eta2", "R3", "k123", "xi4", "eta4"]
+    return dict(zip(names, map(float, np.concatenate([lo, hi]))))
 
 
 def series_state(G: float, e: float, coefficients: dict | None = None) -> tuple:

@@ -98,7 +98,7 @@ def _profile_figures(out: Path, only) -> list:
     return [lab for lab, s in zip(labels, sols) if not s.converged]
 
 
-def make_figures(out: Path, only=None, progress: bool = True) -> list:
+def make(out: Path, only=None, progress: bool = True) -> list:
     """Write PNG + JSON per figure into ``out``; return the list of failed points."""
     out.mkdir(parents=True, exist_ok=True)
     failures = [f"5.1/5.2 {x}" for x in _profile_figures(out, only)]
@@ -120,6 +120,4 @@ def make_figures(out: Path, only=None, progress: bool = True) -> list:
         plot_sweep(np.asarray(fig.values), curves, fig.xlabel, fig.ylabel, out / f"{stem}.png",
                    f"Fig {fig.number}: {fig.caption}", styles, colors)
         (out / f"{stem}.json").write_text(json.dumps(data, indent=1))
-    for item in failures:
-        print(f"failed: {item}")
     return failures
