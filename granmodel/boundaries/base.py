@@ -4,6 +4,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from granmodel.boundaries import transfer
@@ -50,6 +51,14 @@ class Boundary(ABC):
     @abstractmethod
     def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
         """Directions and weights of the collision-frequency measure (3.20)."""
+
+    def symmetries(self) -> list:
+        """Orthogonal 3×3 maps (t, τ, n components, n fixed) that carry the array onto itself.
+
+        ``granmodel.testing.check_boundary`` verifies that the transfer rates transform
+        accordingly.  The default claims only the identity.
+        """
+        return [np.eye(3)]
 
     @classmethod
     def transfer_rates(cls, rule, nu_chi, T, beta, slip, e_w) -> transfer.TransferRates:

@@ -16,6 +16,18 @@ from granmodel.geometry.lattice import BumpLattice, no_touch_radius, ridge_geome
 from granmodel.geometry.quadrature import CollisionRule, flat_rule, lattice_rule, ridge_rule
 
 
+def in_plane_rotation(angle_deg: float) -> np.ndarray:
+    """Rotation about n by ``angle_deg`` in (t, τ, n) components."""
+    c, s = np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def in_plane_mirror(angle_deg: float) -> np.ndarray:
+    """Reflection across the in-plane line at ``angle_deg`` from t."""
+    c, s = np.cos(np.radians(2 * angle_deg)), np.sin(np.radians(2 * angle_deg))
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, 1.0]])
+
+
 class FlatParameters(BoundaryParameters):
     """Flat vibrating wall: every collision has k = n."""
 
@@ -30,6 +42,9 @@ class FlatWall(Boundary):
 
     def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
         return flat_rule()
+
+    def symmetries(self) -> list:
+        return [in_plane_rotation(37.0), in_plane_rotation(90.0), in_plane_mirror(0.0), in_plane_mirror(23.0)]
 
 
 def _is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
@@ -71,6 +86,9 @@ def no_touch_violation(spacing_t: float, spacing_alpha: float, angle_deg: float,
             f"size_ratio={size_ratio:g} violates the no-touch condition (3.59)–(3.61) "
             f"(a flow particle would reach the flat base): the largest admissible spacing_t is {bt:.6f} "
             f"for this spacing_alpha" + (f", or spacing_alpha <= {ba:.6f} for this spacing_t" if ba > -1 else ""))
+
+
+MIN_ANGLE_DEG = 0.1  # below this (but above 0) the cell is too thin for the edge quadrature
 
 
 class _BumpyParameters(BoundaryParameters):
@@ -129,6 +147,10 @@ class SquareArray(Boundary):
         p = self.params
         return _array_rule(p.spacing_t, p.spacing_t, 90.0, p.size_ratio, quadrature)
 
+    def symmetries(self) -> list:
+        """The square's point group C4v: quarter turn and the mirrors along t, τ and the diagonal."""
+        return [in_plane_rotation(90.0), in_plane_mirror(0.0), in_plane_mirror(90.0), in_plane_mirror(45.0)]
+
 
 class SkewParameters(_BumpyParameters):
     """General array of Fig 3.3: rows along t with gap Δ_t, second direction at α with gap Δ_α.
@@ -149,6 +171,9 @@ class SkewParameters(_BumpyParameters):
         if "angle_deg" not in d or "spacing_alpha" not in d:
             return value  # the other field's own error is reported
         angle, sa = d["angle_deg"], d["spacing_alpha"]
+        if 0.0 < angle < MIN_ANGLE_DEG:
+            raise ValueError(f"angle_deg = {angle:g} lies below {MIN_ANGLE_DEG}°, where the nearly collinear rows "
+                             "cannot be integrated reliably; use angle_deg = 0 (the ridge limit) or a larger angle")
         if value <= -1.0 and sa <= -1.0:
             raise ValueError("spacing_t = spacing_alpha = -1 merges all bumps into a plane (use kind 'flat')")
         if angle == 0.0 and value != sa and value > -1.0 and sa > -1.0:
@@ -169,3 +194,19 @@ class SkewArray(Boundary):
     def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
         p = self.params
         return _array_rule(p.spacing_t, p.spacing_alpha, p.angle_deg, p.size_ratio, quadrature)
+
+    def symmetries(self) -> list:
+        """Every Bravais lattice is centrosymmetric; rectangular (α = 90°) and rhombic (Δ_t = Δ_α)
+        arrays, and ridges, are also mirror symmetric."""
+        p = self.params
+        out = [in_plane_rotation(180.0)]
+        if p.angle_deg == 90.0 or _is_ridge(p.spacing_t, p.spacing_alpha, p.angle_deg):
+            if p.spacing_alpha <= -1.0:
+                out += [in_plane_mirror(p.angle_deg), in_plane_mirror(p.angle_deg + 90.0)]
+            elif p.spacing_t <= -1.0 or p.angle_deg == 90.0:
+                out += [in_plane_mirror(0.0), in_plane_mirror(90.0)]
+            else:  # α → 0 limit: ridges along τ
+                out += [in_plane_mirror(0.0), in_plane_mirror(90.0)]
+        if p.spacing_t == p.spacing_alpha and p.spacing_t > -1.0 and p.angle_deg > 0.0:
+            out += [in_plane_mirror(p.angle_deg / 2.0), in_plane_mirror(p.angle_deg / 2.0 + 90.0)]
+        return out

@@ -34,19 +34,24 @@ def gauss_reduce(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         u, v = v, u
 
 
-def _clip(poly: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Clip a convex polygon by the half-plane x·p <= |p|²/2 (Sutherland–Hodgman)."""
+def _clip(poly: list, p: np.ndarray) -> list:
+    """Clip a convex polygon by the half-plane x·p <= |p|²/2 (Sutherland–Hodgman).
+
+    ``poly`` is a list of (vertex, label) where label is the lattice vector whose
+    bisector carries the edge starting at that vertex; new edges get the label p.
+    """
     c = 0.5 * (p @ p)
     out = []
-    n = len(poly)
-    for i in range(n):
-        cur, nxt = poly[i], poly[(i + 1) % n]
+    for i, (cur, label) in enumerate(poly):
+        nxt = poly[(i + 1) % len(poly)][0]
         fc, fn = cur @ p - c, nxt @ p - c
         if fc <= 0:
-            out.append(cur)
-        if fc * fn < 0:
-            out.append(cur + (nxt - cur) * fc / (fc - fn))
-    return np.array(out)
+            out.append((cur, label))
+            if fn > 0:
+                out.append((cur + (nxt - cur) * fc / (fc - fn), p))
+        elif fn <= 0:
+            out.append((cur + (nxt - cur) * fc / (fc - fn), label))
+    return out
 
 
 @dataclass(frozen=True)
@@ -113,23 +118,18 @@ class BumpLattice:
             raise ValueError("degenerate lattice (ridges) has no bounded Voronoi cell")
         u, v = gauss_reduce(self.a, self.b)
         big = 4.0 * (np.linalg.norm(u) + np.linalg.norm(v))
-        poly = big * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float)
+        poly = [(big * np.array(c, float), None) for c in ([1, 1], [-1, 1], [-1, -1], [1, -1])]
         pts = [i * u + j * v for i in range(-2, 3) for j in range(-2, 3) if (i, j) != (0, 0)]
         for p in sorted(pts, key=lambda p: p @ p):
             poly = _clip(poly, p)
-        # drop duplicate vertices produced when a bisector passes through a vertex
-        keep = [poly[0]]
-        for q in poly[1:]:
-            if np.linalg.norm(q - keep[-1]) > 1e-10:
-                keep.append(q)
-        if np.linalg.norm(keep[-1] - keep[0]) < 1e-10:
-            keep.pop()
-        verts = np.array(keep)
-        neigh = []
-        for k in range(len(verts)):
-            mid = 0.5 * (verts[k] + verts[(k + 1) % len(verts)])
-            best = min(pts, key=lambda p: abs(mid @ p - 0.5 * (p @ p)) + 1e-9 * (p @ p))
-            neigh.append(best)
+        tiny = 1e-12 * np.linalg.norm(v)
+        # drop zero-length edges (a bisector through a vertex): the next edge keeps its label
+        keep = [(x, lab) for k, (x, lab) in enumerate(poly)
+                if np.linalg.norm(poly[(k + 1) % len(poly)][0] - x) > tiny]
+        verts = np.array([x for x, _ in keep])
+        neigh = [lab for _, lab in keep]
+        if any(lab is None for lab in neigh):
+            raise RuntimeError("Voronoi construction failed: an edge of the bounding box survived")
         return VoronoiCell(verts, np.array(neigh))
 
 
@@ -147,10 +147,12 @@ def ridge_geometry(spacing_t: float, spacing_alpha: float, angle_rad: float) -> 
     """
     if spacing_alpha <= -1.0 + _TOL and spacing_t <= -1.0 + _TOL:
         raise ValueError("both spacings are -1: the bumps fill the plane; use kind 'flat'")
-    if spacing_alpha <= -1.0 + _TOL:
-        return np.array([np.cos(angle_rad), np.sin(angle_rad)]), (1.0 + spacing_t) * np.sin(angle_rad)
-    if spacing_t <= -1.0 + _TOL:
-        return np.array([1.0, 0.0]), (1.0 + spacing_alpha) * np.sin(angle_rad)
+    if spacing_alpha <= -1.0 + _TOL or spacing_t <= -1.0 + _TOL:
+        direction = np.array([np.cos(angle_rad), np.sin(angle_rad)]) if spacing_alpha <= -1.0 + _TOL \
+            else np.array([1.0, 0.0])
+        spacing = (1.0 + (spacing_t if spacing_alpha <= -1.0 + _TOL else spacing_alpha)) * np.sin(angle_rad)
+        # α = 0: all ridges fall on one line, the gaps beside it are unbounded
+        return direction, spacing if spacing > _TOL else np.inf
     if angle_rad < _TOL and abs(spacing_t - spacing_alpha) < _TOL:
         return np.array([0.0, 1.0]), 1.0 + spacing_t
     raise ValueError("lattice is not degenerate")

@@ -1,0 +1,4 @@
+"""Validation harness for plugins: Hypothesis strategies and ``check_closure`` / ``check_boundary``."""
+from granmodel.testing.checks import PropertyResult, Report, check_boundary, check_closure
+
+__all__ = ["PropertyResult", "Report", "check_boundary", "check_closure"]

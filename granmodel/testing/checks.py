@@ -1,0 +1,385 @@
+"""Plugin validation in the spirit of scikit-learn's ``check_estimator``.
+
+``check_closure`` and ``check_boundary`` run the invariants every model in granmodel
+must respect against any closure or boundary (a registered name or a class) and return
+a :class:`Report`: one line per property with the shrunk Hypothesis counterexample of
+any failure.
+"""
+from __future__ import annotations
+
+import json
+import traceback
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from hypothesis import HealthCheck, Phase, Verbosity, given, seed, settings
+from hypothesis import strategies as st
+
+from granmodel import registry
+from granmodel.boundaries.base import Boundary, QuadratureOptions
+from granmodel.closures import tensor
+from granmodel.closures.base import IsotropicClosure, SecondMomentClosure
+from granmodel.closures.radial import LunSavage
+from granmodel.testing import strategies as gst
+
+
+@dataclass
+class PropertyResult:
+    name: str
+    status: str  # "passed" | "failed" | "skipped"
+    detail: str = ""
+
+
+@dataclass
+class Report:
+    plugin: str
+    kind: str
+    results: list = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return all(r.status != "failed" for r in self.results)
+
+    def failures(self) -> list:
+        return [r for r in self.results if r.status == "failed"]
+
+    def to_dict(self) -> dict:
+        return {"plugin": self.plugin, "kind": self.kind, "passed": self.passed,
+                "results": [asdict(r) for r in self.results]}
+
+    def __str__(self) -> str:
+        lines = [f"{self.kind} '{self.plugin}': {'PASSED' if self.passed else 'FAILED'}"]
+        for r in self.results:
+            lines.append(f"  [{r.status:7s}] {r.name}")
+            if r.status != "passed" and r.detail:
+                lines += ["            " + line for line in r.detail.splitlines()]
+        return "\n".join(lines)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1)
+
+
+def run_property(name: str, strategy, check, examples: int, random_seed: int, shrink: bool = True) -> PropertyResult:
+    """Run ``check`` on ``examples`` draws of ``strategy``.
+
+    A failure reports the counterexample: Hypothesis replays the shrunk (minimal)
+    failing input last, so the last input that failed is the one shown.  ``shrink=False``
+    reports the first failing input instead (for checks that solve problems, where
+    shrinking could take minutes).
+    """
+    failing = []
+    phases = [Phase.explicit, Phase.reuse, Phase.generate] + ([Phase.shrink] if shrink else [])
+
+    @seed(random_seed)
+    @settings(max_examples=examples, deadline=None, database=None, verbosity=Verbosity.quiet, phases=phases,
+              suppress_health_check=list(HealthCheck), print_blob=False, report_multiple_bugs=False)
+    @given(strategy)
+    def prop(x):
+        try:
+            check(x)
+        except Exception:
+            failing.append(x)
+            raise
+
+    try:
+        prop()
+    except Exception as exc:  # noqa: BLE001 - any failure of a plugin is a finding
+        shown = [f"{'shrunk ' if shrink else ''}counterexample: {_show(failing[-1])}"] if failing else []
+        return PropertyResult(name, "failed", "\n".join(shown + _describe(exc)))
+    return PropertyResult(name, "passed")
+
+
+def _show(x) -> str:
+    if isinstance(x, tuple):
+        return "(" + ", ".join(_show(v) for v in x) + ")"
+    if isinstance(x, np.ndarray):
+        return np.array2string(x, precision=6, separator=", ").replace("\n", "")
+    if hasattr(x, "model_dump_json"):
+        return x.model_dump_json(exclude_defaults=True)
+    return repr(x)
+
+
+def _describe(exc) -> list:
+    """Counterexample notes, message and location of a failure (each one of an exception group)."""
+    if isinstance(exc, BaseExceptionGroup):
+        return [line for sub in exc.exceptions for line in _describe(sub)]
+    where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+    loc = [f"at {where.filename.split('/')[-1]}:{where.lineno}"] if where else []
+    return [f"{type(exc).__name__}: {exc}".strip()] + loc
+
+
+def _resolve(reg, cls_or_name):
+    if isinstance(cls_or_name, str):
+        return cls_or_name, reg[cls_or_name]
+    names = [n for n in reg if reg[n] is cls_or_name]
+    return (names[0] if names else None), cls_or_name
+
+
+# --- shared strategies -------------------------------------------------------------------------
+unit = st.floats(-1.0, 1.0)
+
+
+@st.composite
+def _psd(draw, scale=4.0):
+    a = np.array(draw(st.lists(unit, min_size=9, max_size=9))).reshape(3, 3)
+    return scale * a @ a.T
+
+
+@st.composite
+def _local_state(draw):
+    nu = draw(st.floats(0.01, 0.6))
+    T = draw(st.floats(0.1, 5.0))
+    e = draw(st.floats(0.3, 1.0))
+    m = np.array(draw(st.lists(unit, min_size=9, max_size=9))).reshape(3, 3)
+    Khat = 0.2 * T * tensor._dev(tensor._sym(m))
+    L = np.array(draw(st.lists(unit, min_size=9, max_size=9))).reshape(3, 3)
+    gradT = np.array(draw(st.lists(unit, min_size=3, max_size=3)))
+    g = np.array(draw(st.lists(unit, min_size=27, max_size=27))).reshape(3, 3, 3)
+    gradKhat = 0.5 * (g + g.transpose(0, 2, 1))
+    gradKhat -= np.einsum("imm->i", gradKhat)[:, None, None] * np.eye(3) / 3.0
+    return nu, T, Khat, L, gradT, gradKhat, e
+
+
+@st.composite
+def _rotation(draw):
+    q = np.array(draw(st.lists(unit, min_size=4, max_size=4)))
+    q = q / np.linalg.norm(q) if np.linalg.norm(q) > 1e-3 else np.array([1.0, 0, 0, 0])
+    a, b, c, d = q
+    return np.array([[a*a+b*b-c*c-d*d, 2*(b*c-a*d), 2*(b*d+a*c)],
+                     [2*(b*c+a*d), a*a-b*b+c*c-d*d, 2*(c*d-a*b)],
+                     [2*(b*d-a*c), 2*(c*d+a*b), a*a-b*b-c*c+d*d]])
+
+
+def _close(a, b, tol=1e-9, what=""):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    scale = max(1.0, float(np.max(np.abs(b))) if b.size else 1.0)
+    err = float(np.max(np.abs(a - b))) if a.size else 0.0
+    assert err <= tol * scale, f"{what}: max deviation {err:.3e} (scale {scale:.3g})"
+
+
+# --- closures --------------------------------------------------------------------------------
+def _isotropic_properties(c: IsotropicClosure):
+    states = st.tuples(st.floats(1e-3, 0.6), st.floats(1e-2, 10.0), st.floats(0.3, 0.999))
+
+    def positivity(x):
+        nu, T, e = x
+        assert c.pressure(nu, T, e) > 0 and c.conductivity(nu, T, e) > 0, "p and κ must be positive"
+        assert c.dissipation(nu, T, e) < 0, "inelastic collisions must dissipate (Γ_ii < 0)"
+        assert c.dissipation(nu, T, 1.0) == 0.0, "elastic collisions must not dissipate"
+
+    def monotone(x):
+        nu, T, e = x
+        assert c.pressure(nu * 1.01, T, e) > c.pressure(nu, T, e), "p must increase with ν (ν from P_nn)"
+
+    def scaling(x):
+        nu, T, e = x
+        for fn, power in ((c.pressure, 1.0), (c.conductivity, 0.5), (c.dissipation, 1.5)):
+            a, b = float(fn(nu, T, e)), float(fn(nu, 4.0 * T, e))
+            assert abs(b - 4.0**power * a) <= 1e-9 * abs(b), f"{fn.__name__} must scale as T^{power}"
+
+    def dilute(x):
+        _, T, e = x
+        assert abs(float(c.pressure(1e-9, T, e)) / (1e-9 * T) - 1.0) < 1e-6, "p → νT as ν → 0"
+        assert np.isfinite(float(c.conductivity(1e-9, T, e))), "κ must stay finite as ν → 0"
+
+    def symbolic(x):
+        import casadi as ca
+
+        nu, T, e = x
+        s = ca.SX.sym("s", 2)
+        f = ca.Function("f", [s], [ca.vertcat(c.pressure(s[0], s[1], e), c.conductivity(s[0], s[1], e),
+                                             c.dissipation(s[0], s[1], e))])
+        _close(np.asarray(f([nu, T])).ravel(),
+               [c.pressure(nu, T, e), c.conductivity(nu, T, e), c.dissipation(nu, T, e)], 1e-12, "CasADi values")
+        J = ca.Function("J", [s], [ca.jacobian(f(s), s)])
+        assert np.all(np.isfinite(np.asarray(J([nu, T])))), "derivatives must exist"
+
+    return [("p, κ > 0; Γ_ii < 0 for e < 1, = 0 for e = 1", states, positivity),
+            ("p increasing in ν (unique ν from P_nn)", states, monotone),
+            ("hard-sphere scaling p ∝ T, κ ∝ T^1/2, Γ ∝ T^3/2", states, scaling),
+            ("dilute limit p → νT, finite κ", states, dilute),
+            ("CasADi symbols: same values, finite derivatives", states, symbolic)]
+
+
+def _second_moment_properties(c: SecondMomentClosure):
+    def parts(s):
+        nu, T, Khat, L, gradT, gradKhat, e = s
+        return {"P": c.pressure_tensor(nu, T, Khat, tensor._sym(L), e),
+                "Gamma": c.source_of_second_moment(nu, T, Khat, L, e),
+                "Q": c.flux_of_second_moment(nu, T, gradT, gradKhat, e)}
+
+    def symmetry(s):
+        out = parts(s)
+        _close(out["P"], out["P"].T, 1e-12, "P_ij = P_ji")
+        _close(out["Gamma"], out["Gamma"].T, 1e-12, "Γ_ij = Γ_ji")
+        _close(out["Q"], out["Q"].transpose(0, 2, 1), 1e-12, "Q_ijk = Q_ikj")
+
+    def frame(x):
+        s, R = x
+        nu, T, Khat, L, gradT, gradKhat, e = s
+        rot = (nu, T, R @ Khat @ R.T, R @ L @ R.T, R @ gradT, np.einsum("ia,jb,kc,abc->ijk", R, R, R, gradKhat), e)
+        a, b = parts(s), parts(rot)
+        _close(b["P"], R @ a["P"] @ R.T, 1e-9, "P under rotation")
+        _close(b["Gamma"], R @ a["Gamma"] @ R.T, 1e-9, "Γ under rotation")
+        _close(b["Q"], np.einsum("ia,jb,kc,abc->ijk", R, R, R, a["Q"]), 1e-9, "Q under rotation")
+
+    def isotropic_limit(s):
+        nu, T, _, _, gradT, _, e = s
+        Z, G = np.zeros((3, 3)), c.radial.G(nu)
+        _close(c.pressure_tensor(nu, T, Z, Z, e), tensor.isotropic_pressure(nu, G, T, e) * np.eye(3), 1e-12,
+               "K̂ = D = 0: P = p δ")
+        a, b = c.alpha_beta(G, e)
+        Q = c.flux_of_second_moment(nu, T, gradT, np.zeros((3, 3, 3)), e)
+        _close(np.einsum("kii->k", Q), -tensor.isotropic_conductivity(nu, G, T, e, a, b) * gradT, 1e-10,
+               "K̂ = 0: Q_kii = −κ ∂T/∂x_k")
+        _close(np.trace(c.source_of_second_moment(nu, T, Z, Z, e)),
+               (1 - e) * tensor.dissipation_per_inelasticity(nu, G, T, e), 1e-10, "K̂ = D = 0: Γ_ii")
+
+    def elastic(s):
+        nu, T = s[0], s[1]
+        Z = np.zeros((3, 3))
+        assert abs(np.trace(c.source_of_second_moment(nu, T, Z, Z, 1.0))) < 1e-12, "e = 1, K̂ = 0: no dissipation"
+
+    return [("tensor symmetries (P, Γ symmetric; Q_ijk = Q_ikj)", _local_state(), symmetry),
+            ("frame indifference", st.tuples(_local_state(), _rotation()), frame),
+            ("isotropic limit (K̂ → 0, D → 0)", _local_state(), isotropic_limit),
+            ("elastic isotropic state does not dissipate", _local_state(), elastic)]
+
+
+def _solved_properties(closure: str, boundary_kind: str | None):
+    def identities(p):
+        from granmodel.simulation import solve
+
+        sol = solve(p)
+        assert sol.converged, f"not converged: {sol.solver.message}"
+        ids = sol.identities
+        assert ids["base_normal_stress"] < 1e-10, f"P_nn(0) = m_t violated: {ids['base_normal_stress']:.2e}"
+        assert ids["mass_integral"] < 1e-5, f"∫ν dz = m_t violated: {ids['mass_integral']:.2e}"
+        assert ids["energy_balance"] < 1e-7, f"energy in at the base ≠ dissipation: {ids['energy_balance']:.2e}"
+        assert all(v < 1e-9 for v in sol.solver.boundary_residuals.values()), sol.solver.boundary_residuals
+
+    def phases(p):
+        from granmodel.simulation import solve
+
+        still = solve(p.replace("vibration.phase_nt_deg", 90.0).replace("vibration.phase_ntau_deg", 90.0)).summary
+        assert still["slip"] <= 1e-10 * max(1.0, still["T_sqrt_base"]), \
+            f"ξ_nt = ξ_nτ = 90° must give no mean motion (slip {still['slip']:.3e})"
+        shifted = p.replace("vibration.phase_nt_deg", p.vibration.phase_nt_deg + 180.0) \
+                   .replace("vibration.phase_ntau_deg", p.vibration.phase_ntau_deg + 180.0)
+        a, b = solve(p).summary, solve(shifted).summary
+        tol = 1e-7 * a["slip"] + 1e-10 * max(1.0, a["T_sqrt_base"])  # round-off floor for a resting bed
+        assert abs(a["u_t"] + b["u_t"]) <= tol and abs(a["u_tau"] + b["u_tau"]) <= tol, \
+            f"ξ → ξ + 180° must reverse the motion: {a['u_t'], a['u_tau']} vs {b['u_t'], b['u_tau']}"
+
+    strategy = gst.problems(closure, boundary_kind)
+    return [("solved problems: P_nn(0) = m_t, ∫ν dz = m_t, energy balance, boundary residuals", strategy, identities),
+            ("solved problems: ξ = 90° no motion, ξ + 180° reverses it", strategy, phases)]
+
+
+def check_closure(cls_or_name, examples: int = 20, random_seed: int = 0, solve_examples: int | None = None) -> Report:
+    """Run the closure invariants; solved-problem checks need a registered isotropic closure."""
+    name, cls = _resolve(registry.closures, cls_or_name)
+    report = Report(name or cls.__name__, "closure")
+    closure = cls(LunSavage(0.65))
+    if isinstance(closure, IsotropicClosure):
+        props = _isotropic_properties(closure)
+        solved = _solved_properties(name, "square") if name else []
+    elif isinstance(closure, SecondMomentClosure):
+        props, solved = _second_moment_properties(closure), []
+        report.results.append(PropertyResult("solved problems", "skipped",
+                                             "no free-surface solver for second-moment closures yet"))
+    else:
+        report.results.append(PropertyResult("interface", "failed",
+                                             f"{cls!r} is neither an IsotropicClosure nor a SecondMomentClosure"))
+        return report
+    if isinstance(closure, IsotropicClosure) and not name:
+        report.results.append(PropertyResult("solved problems", "skipped", "closure is not registered by name"))
+    n_solve = max(2, examples // 5) if solve_examples is None else solve_examples
+    for prop_name, strategy, check in props:
+        report.results.append(run_property(prop_name, strategy, check, examples, random_seed))
+    for prop_name, strategy, check in solved:
+        report.results.append(run_property(prop_name, strategy, check, n_solve, random_seed, shrink=False))
+    return report
+
+
+# --- boundaries --------------------------------------------------------------------------------
+def _rates(boundary_cls, rule, T, beta, v, e_w):
+    r = boundary_cls.transfer_rates(rule, 1.0, T, beta, v, e_w)
+    return np.asarray(r.M, float).ravel(), np.asarray(r.F, float), np.asarray(r.D, float)
+
+
+def _boundary_properties(cls):
+    quad = QuadratureOptions()
+    params = gst.boundaries_of(cls)
+
+    def well_formed(p):
+        rule = cls(p).collision_rule(quad)
+        K, W = rule.directions, rule.weights
+        _close(np.linalg.norm(K, axis=1), np.ones(len(W)), 1e-12, "|k| = 1")
+        assert np.all(K[:, 2] > 0), "collision directions point into the flow (k_n > 0)"
+        assert np.all(W > 0) and np.all(np.isfinite(W)), "weights positive and finite"
+        assert abs(W @ K[:, 2] - 1.0) < 1e-8, f"normal particle flux Σ W k_n = {W @ K[:, 2]:.10f} ≠ 1"
+
+    def energy(x):
+        p, T = x
+        b = cls(p)
+        rule = b.collision_rule(quad)
+        _, F, D = _rates(cls, rule, T, np.zeros((3, 3)), np.zeros(3), b.restitution)
+        assert abs(np.trace(F)) < 1e-12, "a still wall supplies no energy"
+        if b.restitution < 1.0:
+            assert np.trace(D) > 0, "a still inelastic wall removes energy"
+        _, _, D1 = _rates(cls, rule, T, np.zeros((3, 3)), np.zeros(3), 1.0)
+        assert abs(np.trace(D1)) < 1e-10 * max(1.0, abs(np.trace(D))), "a still elastic wall conserves energy"
+
+    def symmetric_rates(x):
+        p, beta, T = x
+        b = cls(p)
+        _, F, D = _rates(cls, b.collision_rule(quad), T, beta, np.zeros(3), b.restitution)
+        _close(F, F.T, 1e-12, "F_ij = F_ji")
+        _close(D, D.T, 1e-12, "D_ij = D_ji")
+
+    def symmetries(x):
+        p, beta, T, v = x
+        b = cls(p)
+        rule = b.collision_rule(quad)
+        M, F, D = _rates(cls, rule, T, beta, v, b.restitution)
+        for S in b.symmetries():
+            M2, F2, D2 = _rates(cls, rule, T, S @ beta @ S.T, S @ v, b.restitution)
+            _close(M2, S @ M, 1e-8, f"M under declared symmetry {np.round(S, 3).tolist()}")
+            _close(F2, S @ F @ S.T, 1e-8, "F under declared symmetry")
+            _close(D2, S @ D @ S.T, 1e-8, "D under declared symmetry")
+
+    def flat(x):
+        p, beta, T, v = x
+        b = cls(p)
+        rule = b.collision_rule(quad)
+        if np.allclose(rule.directions[:, :2], 0.0):
+            M, _, _ = _rates(cls, rule, T, beta, v, b.restitution)
+            assert M[0] == 0.0 and M[1] == 0.0, "a flat wall transmits no tangential momentum"
+
+    temps = st.floats(0.05, 10.0)
+    slips = st.lists(unit, min_size=2, max_size=2).map(lambda u: np.array([u[0], u[1], 0.0]))
+    return [("collision rule: unit k, k_n > 0, W > 0, Σ W k_n = 1", params, well_formed),
+            ("still wall (B = 0): only removes energy; elastic: conserves it", st.tuples(params, temps), energy),
+            ("F, D symmetric", st.tuples(params, _psd(), temps), symmetric_rates),
+            ("declared array symmetries map M, F, D", st.tuples(params, _psd(), temps, slips), symmetries),
+            ("flat wall: no tangential momentum", st.tuples(params, _psd(), temps, slips), flat)]
+
+
+def check_boundary(cls_or_name, examples: int = 20, random_seed: int = 0, solve_examples: int | None = None) -> Report:
+    """Run the boundary invariants (and, for registered kinds, solved-problem identities)."""
+    name, cls = _resolve(registry.boundaries, cls_or_name)
+    report = Report(name or cls.__name__, "boundary")
+    if not (isinstance(cls, type) and issubclass(cls, Boundary)):
+        report.results.append(PropertyResult("interface", "failed", f"{cls!r} is not a Boundary subclass"))
+        return report
+    for prop_name, strategy, check in _boundary_properties(cls):
+        report.results.append(run_property(prop_name, strategy, check, examples, random_seed))
+    if name:
+        n_solve = max(2, examples // 5) if solve_examples is None else solve_examples
+        for prop_name, strategy, check in _solved_properties("isotropic", name):
+            report.results.append(run_property(prop_name, strategy, check, n_solve, random_seed, shrink=False))
+    else:
+        report.results.append(PropertyResult("solved problems", "skipped", "boundary is not registered by name"))
+    return report
+

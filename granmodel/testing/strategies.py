@@ -1,0 +1,147 @@
+"""Hypothesis strategies for granmodel inputs, generated from the Pydantic models' constraints.
+
+``model_strategy(Model)`` draws every field within its declared bounds (ge/gt/le/lt,
+Literal, nested models) and keeps only draws the model accepts — so the no-touch
+condition (3.59)–(3.61) and any plugin validator are respected automatically.
+``invalid_model_data(Model)`` draws dictionaries with exactly one field out of bounds.
+"""
+from __future__ import annotations
+
+import typing
+
+import annotated_types as at
+from hypothesis import strategies as st
+from pydantic import BaseModel, ValidationError
+
+from granmodel import registry
+from granmodel.parameters.particles import Bed, Particles
+from granmodel.parameters.problem import Problem, SolverOptions
+from granmodel.parameters.vibration import StatisticalVibration
+
+DEFAULT_SPAN = 2.0  # width of the drawn range for a float bounded on one side only
+
+
+def _bounds(field):
+    lo = hi = None
+    lo_open = hi_open = False
+    for m in field.metadata:
+        if isinstance(m, at.Ge):
+            lo = m.ge
+        elif isinstance(m, at.Gt):
+            lo, lo_open = m.gt, True
+        elif isinstance(m, at.Le):
+            hi = m.le
+        elif isinstance(m, at.Lt):
+            hi, hi_open = m.lt, True
+    return lo, lo_open, hi, hi_open
+
+
+def field_strategy(field, ranges: dict | None = None, name: str = ""):
+    """Strategy for one Pydantic field (floats, ints, bools, Literals, nested models)."""
+    if ranges and name in ranges:
+        return ranges[name]
+    ann = field.annotation
+    origin = typing.get_origin(ann)
+    if origin is typing.Literal:
+        return st.sampled_from(typing.get_args(ann))
+    if type(None) in typing.get_args(ann):
+        return st.just(field.default)  # optional inputs keep their default
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return model_strategy(ann, ranges)
+    if ann is bool:
+        return st.booleans()
+    lo, lo_open, hi, hi_open = _bounds(field)
+    if lo is None and hi is None and field.default is not None:
+        return st.just(field.default)  # unconstrained settings keep their default unless ranged
+    if ann is int:
+        lo = 0 if lo is None else int(lo) + (1 if lo_open else 0)
+        hi = lo + 10 if hi is None else int(hi) - (1 if hi_open else 0)
+        return st.integers(lo, hi)
+    if ann is float:
+        if lo is None and hi is None:
+            lo, hi = -DEFAULT_SPAN / 2, DEFAULT_SPAN / 2
+        elif hi is None:
+            hi = lo + DEFAULT_SPAN
+        elif lo is None:
+            lo = hi - DEFAULT_SPAN
+        return st.floats(lo, hi, exclude_min=lo_open, exclude_max=hi_open, allow_nan=False)
+    if field.default is not None:
+        return st.just(field.default)
+    raise TypeError(f"no strategy for field {name!r} of type {ann!r}")
+
+
+def _try(model, data):
+    try:
+        return model.model_validate(data)
+    except ValidationError:
+        return None
+
+
+def model_strategy(model: type[BaseModel], ranges: dict | None = None):
+    """Valid instances of ``model``: each field within its bounds, then filtered by the validators."""
+    fields = {}
+    for name, field in model.model_fields.items():
+        key = field.alias or name
+        fields[key] = field_strategy(field, ranges, name)
+    return st.fixed_dictionaries(fields).map(lambda d: _try(model, d)).filter(lambda m: m is not None)
+
+
+def invalid_model_data(model: type[BaseModel]):
+    """Dictionaries valid except for one numeric field pushed beyond its bound (rejected by the model)."""
+    numeric = [(n, f) for n, f in model.model_fields.items()
+               if f.annotation in (float, int) and (_bounds(f)[0] is not None or _bounds(f)[2] is not None)]
+
+    @st.composite
+    def build(draw):
+        valid = draw(model_strategy(model)).model_dump(by_alias=True)
+        name, field = draw(st.sampled_from(numeric))
+        lo, _, hi, _ = _bounds(field)
+        choices = ([lo - draw(st.floats(1e-6, 10.0))] if lo is not None else []) + \
+                  ([hi + draw(st.floats(1e-6, 10.0))] if hi is not None else [])
+        valid[field.alias or name] = draw(st.sampled_from(choices))
+        return valid
+
+    return build()
+
+
+# --- the built-in inputs ---------------------------------------------------------------------
+SENSIBLE = {
+    "energy": st.floats(0.25, 16.0),
+    "mass_holdup": st.floats(0.5, 12.0),
+    "restitution": st.floats(0.6, 0.98),
+    "size_ratio": st.floats(0.5, 2.0),
+    "phase_nt_deg": st.floats(0.0, 360.0),
+    "phase_ntau_deg": st.floats(0.0, 360.0),
+}
+
+
+def particles():
+    return model_strategy(Particles, {"restitution": SENSIBLE["restitution"]})
+
+
+def beds():
+    return model_strategy(Bed, {"mass_holdup": SENSIBLE["mass_holdup"]})
+
+
+def vibrations():
+    return model_strategy(StatisticalVibration, {k: SENSIBLE[k] for k in ("energy", "phase_nt_deg", "phase_ntau_deg")})
+
+
+def boundaries_of(boundary_cls):
+    """Valid parameters of one boundary class (registered or not)."""
+    return model_strategy(boundary_cls.Parameters,
+                          {"restitution": SENSIBLE["restitution"], "size_ratio": SENSIBLE["size_ratio"]})
+
+
+def boundaries(kind: str | None = None):
+    """Valid parameters of a registered boundary kind (all kinds if None)."""
+    kinds = [kind] if kind else list(registry.boundaries)
+    return st.one_of(*[boundaries_of(registry.boundaries[k]) for k in kinds])
+
+
+def problems(closure: str = "isotropic", boundary_kind: str | None = None):
+    """Valid, solvable Problems (isotropic closure, moderate energy and depth, error estimate off)."""
+    return st.builds(
+        lambda p, b, v, d: Problem(closure=closure, particles=p, boundary=b, vibration=v, bed=d,
+                                   solver=SolverOptions(error_estimate=False)),
+        particles(), boundaries(boundary_kind), vibrations(), beds())
