@@ -1,4 +1,4 @@
-"""Command line: granmodel demo | solve | sweep | relax | shear | figures | list | schema."""
+"""Command line: granmodel demo | solve | sweep | relax | shear | figures | validate | list | schema."""
 from __future__ import annotations
 
 import argparse
@@ -143,6 +143,27 @@ def cmd_shear(args) -> int:
     return 0 if all(s.converged for s in states) else 2
 
 
+def cmd_validate(args) -> int:
+    from tqdm.auto import tqdm
+
+    from granmodel import registry
+    from granmodel.testing import check_boundary, check_closure
+
+    closures = args.closures.split(",") if args.closures else list(registry.closures)
+    boundaries = args.boundaries.split(",") if args.boundaries else list(registry.boundaries)
+    jobs = [(check_closure, n) for n in closures if n] + [(check_boundary, n) for n in boundaries if n]
+    reports = []
+    for check, name in tqdm(jobs, desc="validate", disable=args.quiet):
+        reports.append(check(name, examples=args.examples, random_seed=args.seed))
+    for rep in reports:
+        print(rep)
+    failed = [r for r in reports if not r.passed]
+    print(f"{len(reports) - len(failed)} passed, {len(failed)} failed")
+    if args.json:
+        Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=1))
+    return 1 if failed else 0
+
+
 def cmd_list(args) -> int:
     from granmodel import registry
 
@@ -198,6 +219,14 @@ def main(argv=None) -> int:
     p.add_argument("--json")
     p.add_argument("--plot")
     p.set_defaults(func=cmd_shear)
+    p = sub.add_parser("validate", help="run the plugin invariants (granmodel.testing) on registered plugins")
+    p.add_argument("--closures", help="comma-separated closure names (default: all registered)")
+    p.add_argument("--boundaries", help="comma-separated boundary kinds (default: all registered)")
+    p.add_argument("--examples", type=int, default=20, help="Hypothesis examples per property")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_validate)
     sub.add_parser("list", help="registered closures, boundaries, radial distributions").set_defaults(func=cmd_list)
     sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
     args = parser.parse_args(argv)
