@@ -30,7 +30,7 @@ def test_schema_lists_every_boundary_kind(capsys):
     assert main(["schema"]) == 0
     schema = json.loads(capsys.readouterr().out)
     kinds = {d["properties"]["kind"]["const"] for name, d in schema["$defs"].items() if name.endswith("Parameters")}
-    assert kinds == {"flat", "square", "skew"}
+    assert kinds >= {"flat", "square", "skew"}  # plus any installed plugin kinds
 
 
 def test_invalid_config_exits_with_message(tmp_path, capsys):

@@ -42,7 +42,7 @@ def test_square_bound_matches_circumradius_condition():
     ("particles", {"restitution": 0.0}, "greater than 0"),
     ("vibration", {"beta": [[1, 0, 2], [0, 1, 0], [2, 0, 1]]}, "positive semi-definite"),
     ("vibration", {"beta": [[1, 0, 0.1], [0, 1, 0], [0, 0, 1]]}, "symmetric"),
-    ("closure", "garzo", "registered: anisotropic, dense, isotropic"),
+    ("closure", "garzo", "registered: anisotropic, dense, isotropic"),  # (+ plugins, sorted after)
     ("bed", {"mass_holdup": -1}, "greater than 0"),
 ])
 def test_invalid_inputs_are_rejected_with_a_clear_message(field, value, match):
@@ -53,7 +53,7 @@ def test_invalid_inputs_are_rejected_with_a_clear_message(field, value, match):
 
 
 def test_unknown_boundary_kind_lists_registered_kinds():
-    with pytest.raises(KeyError, match="registered: flat, skew, square"):
+    with pytest.raises(KeyError, match="registered: flat, .*skew, square"):
         Problem.model_validate(with_boundary(kind="random"))
 
 

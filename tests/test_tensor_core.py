@@ -11,35 +11,18 @@ from granmodel.closures import tensor
 from granmodel.closures.anisotropic import AnisotropicKhat, DenseLimit
 from granmodel.closures.isotropic import IsotropicJR85
 from granmodel.closures.radial import LunSavage
+from granmodel.testing import strategies as gst
 
 floats = st.floats(-1.0, 1.0)
 radial = LunSavage(0.65)
+rotations = gst.rotations
 
 
 @st.composite
 def states(draw):
-    nu = draw(st.floats(0.01, 0.6))
-    T = draw(st.floats(0.1, 5.0))
-    e = draw(st.floats(0.3, 1.0))
-    m = np.array(draw(st.lists(floats, min_size=9, max_size=9))).reshape(3, 3)
-    Khat = 0.2 * T * tensor._dev(tensor._sym(m))
-    L = np.array(draw(st.lists(floats, min_size=9, max_size=9))).reshape(3, 3)
-    gradT = np.array(draw(st.lists(floats, min_size=3, max_size=3)))
-    g = np.array(draw(st.lists(floats, min_size=27, max_size=27))).reshape(3, 3, 3)
-    gradKhat = 0.5 * (g + g.transpose(0, 2, 1))
-    gradKhat -= np.einsum("imm->i", gradKhat)[:, None, None] * np.eye(3) / 3.0
+    """local_states() with G = G(ν) inserted, in the argument order of the tensor core."""
+    nu, T, Khat, L, gradT, gradKhat, e = draw(gst.local_states())
     return nu, radial.G(nu), T, Khat, L, gradT, gradKhat, e
-
-
-@st.composite
-def rotations(draw):
-    q = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
-    if np.linalg.norm(q) < 1e-3:
-        q = np.array([1.0, 0.0, 0.0, 0.0])
-    a, b, c, d = q / np.linalg.norm(q)
-    return np.array([[a*a+b*b-c*c-d*d, 2*(b*c-a*d), 2*(b*d+a*c)],
-                     [2*(b*c+a*d), a*a-b*b+c*c-d*d, 2*(c*d-a*b)],
-                     [2*(b*d-a*c), 2*(c*d+a*b), a*a-b*b-c*c+d*d]])
 
 
 def all_parts(s):

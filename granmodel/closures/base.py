@@ -20,11 +20,8 @@ class ClosureSpec(BaseModel):
     packing_limit: float = Field(0.65, gt=0.0, lt=1.0, description="ν_m of the radial distribution")
 
 
-class IsotropicClosure(ABC):
-    """Constitutive relations for an isotropic Maxwellian (K̂ = 0), dimensionless (ρ_p = σ = 1).
-
-    Tensor form: P_ij = p(ν, T) δ_ij, Q_kii = −κ(ν, T) ∂T/∂x_k, Γ_ii = γ(ν, T).
-    """
+class Closure(ABC):
+    """A closure built on a radial distribution (itself a plugin)."""
 
     name: ClassVar[str]
 
@@ -34,6 +31,13 @@ class IsotropicClosure(ABC):
     @property
     def packing_limit(self) -> float:
         return self.radial.packing_limit
+
+
+class IsotropicClosure(Closure):
+    """Constitutive relations for an isotropic Maxwellian (K̂ = 0), dimensionless (ρ_p = σ = 1).
+
+    Tensor form: P_ij = p(ν, T) δ_ij, Q_kii = −κ(ν, T) ∂T/∂x_k, Γ_ii = γ(ν, T).
+    """
 
     # ``free`` = 1 − ν/ν_m, passed when known exactly (see RadialDistribution.g0)
     @abstractmethod
@@ -49,22 +53,13 @@ class IsotropicClosure(ABC):
         """Γ_ii (negative: the collisional loss of tr K)."""
 
 
-class SecondMomentClosure(ABC):
+class SecondMomentClosure(Closure):
     """Constitutive relations for the full second moment (Chapter 2), tensor valued.
 
     Subclasses choose α, β of the flux (2.34); everything else is the shared core
     ``granmodel.closures.tensor``.  Arguments are numpy arrays (or object arrays of
     CasADi scalars) in the conventions documented there.
     """
-
-    name: ClassVar[str]
-
-    def __init__(self, radial: RadialDistribution):
-        self.radial = radial
-
-    @property
-    def packing_limit(self) -> float:
-        return self.radial.packing_limit
 
     @abstractmethod
     def alpha_beta(self, G, e):

@@ -10,13 +10,17 @@ from typing import ClassVar
 
 
 class RadialDistribution(ABC):
-    """g_0(ν) with a packing limit ν_m at which it diverges (or 1 if it never does)."""
+    """g_0(ν) with the packing limit ν_m at which it diverges.
+
+    The free-surface solver inverts p(ν, T) = P_nn for ν ∈ (0, ν_m), which needs
+    p → ∞ as ν → ν_m: ν_m must be where g_0 diverges.
+    """
 
     name: ClassVar[str]
 
     def __init__(self, packing_limit: float = 0.65):
-        if not 0.0 < packing_limit < 1.0:
-            raise ValueError(f"packing_limit must lie in (0, 1), got {packing_limit}")
+        if not 0.0 < packing_limit <= 1.0:
+            raise ValueError(f"packing_limit must lie in (0, 1], got {packing_limit}")
         self.packing_limit = packing_limit
 
     @abstractmethod

@@ -101,7 +101,7 @@ def _show(x) -> str:
 
 def _describe(exc) -> list:
     """Counterexample notes, message and location of a failure (each one of an exception group)."""
-    if isinstance(exc, BaseExceptionGroup):
+    if isinstance(getattr(exc, "exceptions", None), (list, tuple)):  # an exception group
         return [line for sub in exc.exceptions for line in _describe(sub)]
     where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
     loc = [f"at {where.filename.split('/')[-1]}:{where.lineno}"] if where else []
@@ -115,41 +115,6 @@ def _resolve(reg, cls_or_name):
     return (names[0] if names else None), cls_or_name
 
 
-# --- shared strategies -------------------------------------------------------------------------
-unit = st.floats(-1.0, 1.0)
-
-
-@st.composite
-def _psd(draw, scale=4.0):
-    a = np.array(draw(st.lists(unit, min_size=9, max_size=9))).reshape(3, 3)
-    return scale * a @ a.T
-
-
-@st.composite
-def _local_state(draw):
-    nu = draw(st.floats(0.01, 0.6))
-    T = draw(st.floats(0.1, 5.0))
-    e = draw(st.floats(0.3, 1.0))
-    m = np.array(draw(st.lists(unit, min_size=9, max_size=9))).reshape(3, 3)
-    Khat = 0.2 * T * tensor._dev(tensor._sym(m))
-    L = np.array(draw(st.lists(unit, min_size=9, max_size=9))).reshape(3, 3)
-    gradT = np.array(draw(st.lists(unit, min_size=3, max_size=3)))
-    g = np.array(draw(st.lists(unit, min_size=27, max_size=27))).reshape(3, 3, 3)
-    gradKhat = 0.5 * (g + g.transpose(0, 2, 1))
-    gradKhat -= np.einsum("imm->i", gradKhat)[:, None, None] * np.eye(3) / 3.0
-    return nu, T, Khat, L, gradT, gradKhat, e
-
-
-@st.composite
-def _rotation(draw):
-    q = np.array(draw(st.lists(unit, min_size=4, max_size=4)))
-    q = q / np.linalg.norm(q) if np.linalg.norm(q) > 1e-3 else np.array([1.0, 0, 0, 0])
-    a, b, c, d = q
-    return np.array([[a*a+b*b-c*c-d*d, 2*(b*c-a*d), 2*(b*d+a*c)],
-                     [2*(b*c+a*d), a*a-b*b+c*c-d*d, 2*(c*d-a*b)],
-                     [2*(b*d-a*c), 2*(c*d+a*b), a*a-b*b-c*c+d*d]])
-
-
 def _close(a, b, tol=1e-9, what=""):
     a, b = np.asarray(a, float), np.asarray(b, float)
     scale = max(1.0, float(np.max(np.abs(b))) if b.size else 1.0)
@@ -159,7 +124,7 @@ def _close(a, b, tol=1e-9, what=""):
 
 # --- closures --------------------------------------------------------------------------------
 def _isotropic_properties(c: IsotropicClosure):
-    states = st.tuples(st.floats(1e-3, 0.6), st.floats(1e-2, 10.0), st.floats(0.3, 0.999))
+    states = st.tuples(st.floats(1e-3, 0.6 * c.packing_limit / 0.65), st.floats(1e-2, 10.0), st.floats(0.3, 0.999))
 
     def positivity(x):
         nu, T, e = x
@@ -170,6 +135,13 @@ def _isotropic_properties(c: IsotropicClosure):
     def monotone(x):
         nu, T, e = x
         assert c.pressure(nu * 1.01, T, e) > c.pressure(nu, T, e), "p must increase with ν (ν from P_nn)"
+
+    def unbounded(x):
+        _, T, e = x
+        nu_m = c.packing_limit
+        near = float(c.pressure(nu_m * (1.0 - 1e-9), T, e, 1e-9))
+        assert near > 1e6 * float(c.pressure(0.5 * nu_m, T, e)), \
+            f"p must diverge at the packing limit ν_m = {nu_m:g} (ν from any P_nn): p(ν_m(1 − 1e-9)) = {near:.3g}"
 
     def scaling(x):
         nu, T, e = x
@@ -196,6 +168,7 @@ def _isotropic_properties(c: IsotropicClosure):
 
     return [("p, κ > 0; Γ_ii < 0 for e < 1, = 0 for e = 1", states, positivity),
             ("p increasing in ν (unique ν from P_nn)", states, monotone),
+            ("p → ∞ at the packing limit (a ν for every P_nn)", states, unbounded),
             ("hard-sphere scaling p ∝ T, κ ∝ T^1/2, Γ ∝ T^3/2", states, scaling),
             ("dilute limit p → νT, finite κ", states, dilute),
             ("CasADi symbols: same values, finite derivatives", states, symbolic)]
@@ -240,10 +213,10 @@ def _second_moment_properties(c: SecondMomentClosure):
         Z = np.zeros((3, 3))
         assert abs(np.trace(c.source_of_second_moment(nu, T, Z, Z, 1.0))) < 1e-12, "e = 1, K̂ = 0: no dissipation"
 
-    return [("tensor symmetries (P, Γ symmetric; Q_ijk = Q_ikj)", _local_state(), symmetry),
-            ("frame indifference", st.tuples(_local_state(), _rotation()), frame),
-            ("isotropic limit (K̂ → 0, D → 0)", _local_state(), isotropic_limit),
-            ("elastic isotropic state does not dissipate", _local_state(), elastic)]
+    return [("tensor symmetries (P, Γ symmetric; Q_ijk = Q_ikj)", gst.local_states(), symmetry),
+            ("frame indifference", st.tuples(gst.local_states(), gst.rotations()), frame),
+            ("isotropic limit (K̂ → 0, D → 0)", gst.local_states(), isotropic_limit),
+            ("elastic isotropic state does not dissipate", gst.local_states(), elastic)]
 
 
 def _solved_properties(closure: str, boundary_kind: str | None):
@@ -358,12 +331,12 @@ def _boundary_properties(cls):
             assert M[0] == 0.0 and M[1] == 0.0, "a flat wall transmits no tangential momentum"
 
     temps = st.floats(0.05, 10.0)
-    slips = st.lists(unit, min_size=2, max_size=2).map(lambda u: np.array([u[0], u[1], 0.0]))
+    slips = st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2).map(lambda u: np.array([u[0], u[1], 0.0]))
     return [("collision rule: unit k, k_n > 0, W > 0, Σ W k_n = 1", params, well_formed),
             ("still wall (B = 0): only removes energy; elastic: conserves it", st.tuples(params, temps), energy),
-            ("F, D symmetric", st.tuples(params, _psd(), temps), symmetric_rates),
-            ("declared array symmetries map M, F, D", st.tuples(params, _psd(), temps, slips), symmetries),
-            ("flat wall: no tangential momentum", st.tuples(params, _psd(), temps, slips), flat)]
+            ("F, D symmetric", st.tuples(params, gst.psd_matrices(), temps), symmetric_rates),
+            ("declared array symmetries map M, F, D", st.tuples(params, gst.psd_matrices(), temps, slips), symmetries),
+            ("flat wall: no tangential momentum", st.tuples(params, gst.psd_matrices(), temps, slips), flat)]
 
 
 def check_boundary(cls_or_name, examples: int = 20, random_seed: int = 0, solve_examples: int | None = None) -> Report:

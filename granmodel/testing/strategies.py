@@ -10,10 +10,12 @@ from __future__ import annotations
 import typing
 
 import annotated_types as at
+import numpy as np
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
 from granmodel import registry
+from granmodel.closures import tensor
 from granmodel.parameters.particles import Bed, Particles
 from granmodel.parameters.problem import Problem, SolverOptions
 from granmodel.parameters.vibration import StatisticalVibration
@@ -145,3 +147,41 @@ def problems(closure: str = "isotropic", boundary_kind: str | None = None):
         lambda p, b, v, d: Problem(closure=closure, particles=p, boundary=b, vibration=v, bed=d,
                                    solver=SolverOptions(error_estimate=False)),
         particles(), boundaries(boundary_kind), vibrations(), beds())
+
+
+# --- local states for constitutive checks -----------------------------------------------------
+_unit = st.floats(-1.0, 1.0)
+
+
+@st.composite
+def psd_matrices(draw, scale: float = 4.0):
+    """Symmetric positive semi-definite 3×3 matrices (second moments β)."""
+    a = np.array(draw(st.lists(_unit, min_size=9, max_size=9))).reshape(3, 3)
+    return scale * a @ a.T
+
+
+@st.composite
+def local_states(draw):
+    """(ν, T, K̂, L, ∇T, ∇K̂, e): a local state for the tensor relations (conventions of closures.tensor)."""
+    nu = draw(st.floats(0.01, 0.6))
+    T = draw(st.floats(0.1, 5.0))
+    e = draw(st.floats(0.3, 1.0))
+    m = np.array(draw(st.lists(_unit, min_size=9, max_size=9))).reshape(3, 3)
+    Khat = 0.2 * T * tensor._dev(tensor._sym(m))
+    L = np.array(draw(st.lists(_unit, min_size=9, max_size=9))).reshape(3, 3)
+    gradT = np.array(draw(st.lists(_unit, min_size=3, max_size=3)))
+    g = np.array(draw(st.lists(_unit, min_size=27, max_size=27))).reshape(3, 3, 3)
+    gradKhat = 0.5 * (g + g.transpose(0, 2, 1))
+    gradKhat -= np.einsum("imm->i", gradKhat)[:, None, None] * np.eye(3) / 3.0
+    return nu, T, Khat, L, gradT, gradKhat, e
+
+
+@st.composite
+def rotations(draw):
+    """Proper rotations of 3-space (from random unit quaternions)."""
+    q = np.array(draw(st.lists(_unit, min_size=4, max_size=4)))
+    q = q / np.linalg.norm(q) if np.linalg.norm(q) > 1e-3 else np.array([1.0, 0, 0, 0])
+    a, b, c, d = q
+    return np.array([[a*a+b*b-c*c-d*d, 2*(b*c-a*d), 2*(b*d+a*c)],
+                     [2*(b*c+a*d), a*a-b*b+c*c-d*d, 2*(c*d-a*b)],
+                     [2*(b*d-a*c), 2*(c*d+a*b), a*a-b*b-c*c+d*d]])

@@ -2,7 +2,8 @@
 
 Registers ``carnahan_starling`` (granmodel.radial_distributions) and ``isotropic_cs``
 (granmodel.closures), the isotropic JR85 closure that always uses it.  Carnahan–Starling
-diverges only at ν = 1; the packing limit ν_m still bounds ν in the solver (compact bed).
+diverges only at ν = 1, so its packing limit is 1 whatever the config says: the solver
+needs p → ∞ at the packing limit to find ν from P_nn.
 """
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ class CarnahanStarling(RadialDistribution):
 
     name = "carnahan_starling"
 
+    def __init__(self, packing_limit: float = 1.0):
+        super().__init__(1.0)  # where (1 − ν)^-3 diverges; a lower ν_m would cap p
+
     def g0(self, nu, free=None):
         return (1.0 - 0.5 * nu) / (1.0 - nu) ** 3
 
@@ -25,4 +29,4 @@ class IsotropicCarnahanStarling(IsotropicJR85):
     name = "isotropic_cs"
 
     def __init__(self, radial: RadialDistribution):
-        super().__init__(CarnahanStarling(radial.packing_limit))
+        super().__init__(CarnahanStarling())
