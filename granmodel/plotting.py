@@ -33,7 +33,8 @@ def plot_profiles(solutions, labels, path=None, title: str = ""):
     _profile_axis(axes[0], solutions, labels, "T_sqrt", r"$\mathcal{T}^{1/2}$", z_max)
     _profile_axis(axes[1], solutions, labels, "nu", r"$\nu$", z_max)
     axes[0].legend(fontsize=8)
-    fig.suptitle(title or f"dots: {int(100 * MASS_FRACTION_HEIGHT)} % of the mass below", fontsize=10)
+    fig.suptitle(textwrap.fill(title or f"dots: {int(100 * MASS_FRACTION_HEIGHT)} % of the mass below", 110),
+                 fontsize=9)
     fig.tight_layout()
     if path:
         fig.savefig(path, dpi=120)

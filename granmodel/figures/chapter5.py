@@ -1,4 +1,4 @@
-"""Reproduce the Chapter 5 figures (5.1, 5.2, 5.5–5.13) from declarative specifications.
+"""Reproduce the Chapter 5 figures (5.1–5.13) from declarative specifications.
 
 Each figure is a base config, a swept field and a few series that override fields.
 Captions of Figs 5.8/5.9 print ξ_nt = 90°, which by (5.8) gives β_nt = 0 and no
@@ -35,6 +35,8 @@ def _config(overrides: dict) -> Problem:
     for path, value in overrides.items():
         section, key = path.split(".")
         cfg[section][key] = value
+    if cfg["boundary"]["kind"] == "flat":
+        cfg["boundary"] = {"kind": "flat", "restitution": cfg["boundary"]["restitution"]}
     return Problem.model_validate(cfg)
 
 
@@ -85,23 +87,45 @@ SWEEP_FIGURES = [
 ]
 
 
+@dataclass
+class ProfileFigure:
+    """Profiles T^{1/2}(z) and ν(z) of several cases side by side (dots at β)."""
+
+    numbers: tuple
+    title: str
+    cases: dict  # label → overrides
+    common: dict = field(default_factory=dict)
+
+
+FLAT = {"boundary.kind": "flat"}
+PROFILE_FIGURES = [
+    ProfileFigure(("5.1", "5.2"), "Figs 5.1/5.2: φ = 0, ξ = 90°, E = 4, α = 90°, Δ = .22 (dots: 99 % of m_t below)",
+                  {f"θ = {t:g}°": {"vibration.theta_deg": t} for t in (90.0, 54.74, 35.26, 0.0)}),
+    ProfileFigure(("5.3", "5.4"), "Figs 5.3/5.4: flat boundary, θ = 54.74°, φ = 45°, ξ = 90° (theory only: the "
+                  "simulation points of Lan & Rosato (1995) are not in the text)",
+                  {f"E = {E:g}": {"vibration.energy": E} for E in (25.0, 4.0, 0.0625)},
+                  {"vibration.phi_deg": 45.0, **FLAT}),
+]
+
+
 def _profile_figures(out: Path, only) -> list:
-    if only is not None and not {"5.1", "5.2"} & set(only):
-        return []
-    thetas = [90.0, 54.74, 35.26, 0.0]
-    sols = [solve(_config({"vibration.theta_deg": t})) for t in thetas]
-    labels = [f"θ = {t:g}°" for t in thetas]
-    plot_profiles(sols, labels, out / "fig5_1_5_2.png",
-                  "Figs 5.1/5.2: φ = 0, ξ = 90°, E = 4, α = 90°, Δ = .22 (dots: 99 % of m_t below)")
-    data = {lab: s.summary for lab, s in zip(labels, sols)}
-    (out / "fig5_1_5_2.json").write_text(json.dumps(data, indent=1))
-    return [lab for lab, s in zip(labels, sols) if not s.converged]
+    failures = []
+    for fig in PROFILE_FIGURES:
+        if only is not None and not set(fig.numbers) & set(only):
+            continue
+        sols = [solve(_config({**fig.common, **overrides})) for overrides in fig.cases.values()]
+        labels = list(fig.cases)
+        stem = "fig" + "_".join(n.replace(".", "_") for n in fig.numbers)
+        plot_profiles(sols, labels, out / f"{stem}.png", fig.title)
+        (out / f"{stem}.json").write_text(json.dumps({lab: s.summary for lab, s in zip(labels, sols)}, indent=1))
+        failures += [f"{'/'.join(fig.numbers)} {lab}" for lab, s in zip(labels, sols) if not s.converged]
+    return failures
 
 
 def make(out: Path, only=None, progress: bool = True) -> list:
     """Write PNG + JSON per figure into ``out``; return the list of failed points."""
     out.mkdir(parents=True, exist_ok=True)
-    failures = [f"5.1/5.2 {x}" for x in _profile_figures(out, only)]
+    failures = _profile_figures(out, only)
     for fig in SWEEP_FIGURES:
         if only is not None and fig.number not in only:
             continue
