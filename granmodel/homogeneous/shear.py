@@ -50,10 +50,6 @@ class ShearState:
     converged: bool
     residual: float
 
-    @property
-    def khat(self) -> np.ndarray:
-        return _state(self.R, self.k12, self.xi, self.eta)[0]
-
     def pressures(self, G: float) -> dict:
         """p_ij = P_ij/(ρ_p (σu')²) (2.81)–(2.84) from the tensor P (2.30)."""
         Khat, L = _state(self.R, self.k12, self.xi, self.eta)

@@ -86,7 +86,6 @@ class IsotropicFreeSurface:
 
     n_states = 2  # L = ln w, Q = q / w
     n_algebraic = 1  # λ = logit(ν/ν_m)
-    state_names = ("ln_w", "q_over_w")
 
     def __init__(self, closure: IsotropicClosure, boundary_cls, layout: ParameterLayout):
         self.closure = closure
