@@ -1,21 +1,18 @@
 import copy
 import os
+from importlib.resources import files
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
+
+from granmodel.parameters.problem import load_mapping
 
 settings.register_profile("default", max_examples=20, deadline=None)
 settings.register_profile("deep", max_examples=300, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
-FIG51 = {
-    "closure": "isotropic",
-    "particles": {"restitution": 0.9},
-    "bed": {"mass_holdup": 5},
-    "boundary": {"kind": "square", "spacing_t": 0.22, "spacing_alpha": 0.22, "angle_deg": 90,
-                 "size_ratio": 1, "restitution": 0.9},
-    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 90, "phase_ntau_deg": 90},
-}
+FIG51 = load_mapping(Path(str(files("granmodel") / "data" / "default.yaml")))  # the Fig 5.1/5.2 case
 
 
 @pytest.fixture

@@ -11,23 +11,25 @@ from __future__ import annotations
 import copy
 import json
 from dataclasses import dataclass, field
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
-from granmodel.parameters.problem import Problem
+from granmodel.parameters.problem import Problem, load_mapping
 from granmodel.plotting import plot_profiles, plot_sweep
 from granmodel.simulation import solve
 from granmodel.sweep import sweep
 
-BASE = {
-    "closure": "isotropic",
-    "particles": {"restitution": 0.9},
-    "bed": {"mass_holdup": 5},
-    "boundary": {"kind": "skew", "spacing_t": 0.22, "spacing_alpha": 0.22, "angle_deg": 90,
-                 "size_ratio": 1, "restitution": 0.9},
-    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 90, "phase_ntau_deg": 90},
-}
+def _base() -> dict:
+    """The Fig 5.1 case of the built-in default (granmodel/data/default.yaml) on a skew array,
+    so that α and Δ_α can be swept."""
+    cfg = load_mapping(Path(str(files("granmodel") / "data" / "default.yaml")))
+    cfg["boundary"]["kind"] = "skew"
+    return cfg
+
+
+BASE = _base()
 
 
 def _config(overrides: dict) -> Problem:
