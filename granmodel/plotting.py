@@ -1,12 +1,13 @@
 """Figures in the style of the thesis: profiles T^{1/2}(z), ν(z) and swept summaries."""
 from __future__ import annotations
 
+import textwrap
+
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import textwrap  # noqa: E402
 
 from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT  # noqa: E402
 

@@ -1,6 +1,6 @@
 """Chapter 5 free-surface problem: convergence, trends of Section 5.2, identities, slip, degenerate beds."""
-from functools import lru_cache
 import json
+from functools import lru_cache
 
 import numpy as np
 import pytest

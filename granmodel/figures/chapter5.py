@@ -21,6 +21,7 @@ from granmodel.plotting import plot_profiles, plot_sweep
 from granmodel.simulation import solve
 from granmodel.sweep import sweep
 
+
 def _base() -> dict:
     """The Fig 5.1 case of the built-in default (granmodel/data/default.yaml) on a skew array,
     so that α and Δ_α can be swept."""

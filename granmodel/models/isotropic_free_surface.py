@@ -38,7 +38,6 @@ from granmodel.closures.base import IsotropicClosure
 from granmodel.geometry.quadrature import PAIRS, CollisionRule, RuleArrays
 
 
-
 @dataclass(frozen=True)
 class ParameterLayout:
     """Order of the numeric parameter vector fed to the compiled problem.
