@@ -78,7 +78,7 @@ class Simulation:
                                                             opts.mesh_grading, self.n_nodes)
         self._coarse_key = key + (max(opts.mesh_intervals // 2, 4), opts.degree, opts.mesh_grading, self.n_nodes)
         self.beta = problem.beta()
-        _, self.projector = self.rule.tangential_rank()
+        self.tangential_rank, self.projector = self.rule.tangential_rank()
         self.p = ca.DM(self.model.layout.pack(problem.bed.mass_holdup, problem.particles.restitution,
                                               self.boundary.restitution, self.beta, self.rule, self.projector))
 
@@ -112,9 +112,7 @@ class Simulation:
     def _dissipation_profile(self, x, w, m_t):
         e = self.problem.particles.restitution
         inside = x < 1.0
-        lam = self.model.logit_from_pressure(m_t * (1.0 - x[inside]), w[inside] ** 2, e)
-        nu_m = self.model.closure.packing_limit
-        nu, free = nu_m / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
+        nu, free = self.model.packing(self.model.logit_from_pressure(m_t * (1.0 - x[inside]), w[inside] ** 2, e))
         rate = np.zeros_like(x)
         rate[inside] = -m_t * self.model.closure.dissipation(nu, w[inside] ** 2, e, free) / nu
         return rate
@@ -145,15 +143,15 @@ class Simulation:
         rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t)
         q_of_x = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(xs))])
         q_of_x = q_of_x[-1] - q_of_x
-        return self._pack_profile(self.compiled, lambda x: np.full_like(x, w), lambda x: np.interp(x, xs, q_of_x),
-                                  m_t)
+        return self._pack_profile(self.compiled, lambda x: (np.full_like(x, w), np.interp(x, xs, q_of_x)), m_t)
 
-    def _pack_profile(self, compiled, w_of_x, q_of_x, m_t: float | None = None) -> np.ndarray:
+    def _pack_profile(self, compiled, profile, m_t: float | None = None) -> np.ndarray:
+        """Collocation unknowns from ``profile(x) -> (w, q)`` (ν solved from P_nn)."""
         e = self.problem.particles.restitution
         m_t = self.problem.bed.mass_holdup if m_t is None else m_t
         xn, xc = compiled.mesh, compiled.collocation_x()
-        nodes = np.stack(self.model.to_states(w_of_x(xn), q_of_x(xn)), axis=1)
-        wc, qc = w_of_x(xc.ravel()), q_of_x(xc.ravel())
+        nodes = np.stack(self.model.to_states(*profile(xn)), axis=1)
+        wc, qc = profile(xc.ravel())
         lam = self.model.logit_from_pressure(m_t * (1.0 - xc.ravel()), wc**2, e)
         states = np.stack(self.model.to_states(wc, qc), axis=1).reshape(xc.shape + (2,))
         return compiled.pack(nodes, states, lam.reshape(xc.shape + (1,)))
@@ -231,8 +229,7 @@ class Simulation:
         if len(warm_start.state) == self.compiled.n_unknowns and \
                 np.array_equal(warm_start._outputs.compiled.mesh, self.compiled.mesh):
             return warm_start.state
-        old = warm_start._outputs
-        return self._pack_profile(self.compiled, lambda x: old.fields(x)[0], lambda x: old.fields(x)[1])
+        return self._pack_profile(self.compiled, lambda x: warm_start._outputs.fields(x)[:2])
 
     def _outputs(self, compiled, X):
         w0 = float(self.model.from_states(compiled.unpack(X)["nodes"][0])[0])
@@ -260,7 +257,7 @@ class Simulation:
                 "slip_tau": abs(float(out.base["M"][1])) / self.problem.bed.mass_holdup,
             },
         )
-        if self.rule.tangential_rank()[0] < 2:
+        if self.tangential_rank < 2:
             flags.append("slip_partly_indeterminate: the wall transmits no tangential momentum along "
                          "a direction; the slip there is reported as 0")
         if result.converged and self.problem.solver.error_estimate:
@@ -276,11 +273,7 @@ class Simulation:
         """Max relative change of the summary on a mesh with half the intervals."""
         _, coarse, _ = _compiled(*self._coarse_key)
         fine = self.compiled.interpolant(X)
-
-        def field(k):
-            return lambda x: self.model.from_states(fine(x)[0])[k]
-
-        x0 = self._pack_profile(coarse, field(0), field(1))
+        x0 = self._pack_profile(coarse, lambda x: self.model.from_states(fine(x)[0]))
         opts = self.problem.solver
         res = solve_newton(coarse, x0, self.p, opts.tolerance, opts.max_iterations)
         if not res.converged:

@@ -21,7 +21,7 @@ DELTA = 1e-7  # start below the free surface at mass fraction 1 − δ
 
 def shoot(sim: Simulation, w_top: float):
     model, e, m_t = sim.model, sim.problem.particles.restitution, sim.problem.bed.mass_holdup
-    closure, nu_m = model.closure, model.closure.packing_limit
+    closure = model.closure
 
     last = {}
 
@@ -34,8 +34,8 @@ def shoot(sim: Simulation, w_top: float):
         else:
             lam = model.logit_from_pressure(P, T, e)
         last["lam"] = lam
-        lam = lam[0]
-        return nu_m / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
+        nu, free = model.packing(lam)
+        return nu[0], free[0]
 
     def rhs(x, y):
         w, q, _ = y
@@ -73,6 +73,6 @@ def test_shooting_reproduces_the_collocation_solution(theta):
     # heights: z is integrated downward from 1 − δ, so β = z(0.99) − z(0) up to the start
     z_at = lambda x: sol.sol(x)[2]  # noqa: E731
     assert z_at(0.99) - z_at(0.0) == pytest.approx(colloc["beta"], rel=1e-6)
-    nu0 = sim.model.closure.packing_limit / (1 + np.exp(-sim.model.logit_from_pressure(
-        np.array([sim.problem.bed.mass_holdup]), np.array([w0**2]), sim.problem.particles.restitution)[0]))
+    nu0 = sim.model.packing(sim.model.logit_from_pressure(
+        np.array([sim.problem.bed.mass_holdup]), np.array([w0**2]), sim.problem.particles.restitution))[0][0]
     assert nu0 == pytest.approx(colloc["nu_base"], rel=1e-7)

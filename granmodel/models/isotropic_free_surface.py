@@ -94,8 +94,12 @@ class IsotropicFreeSurface:
     # --- fields -------------------------------------------------------------------------
     def packing(self, lam):
         """ν = ν_m/(1 + e^{−λ}) ∈ (0, ν_m) for every real λ, and the free fraction
-        1 − ν/ν_m = 1/(1 + e^{λ}) computed without cancellation near close packing."""
-        return self.closure.packing_limit / (1.0 + ca.exp(-lam)), 1.0 / (1.0 + ca.exp(lam))
+        1 − ν/ν_m = 1/(1 + e^{λ}) computed without cancellation near close packing
+        (CasADi symbols or numpy arrays, real or complex)."""
+        if isinstance(lam, (ca.SX, ca.MX)):
+            return self.closure.packing_limit / (1.0 + ca.exp(-lam)), 1.0 / (1.0 + ca.exp(lam))
+        with np.errstate(over="ignore"):  # e^λ → ∞ gives the exact limits ν = ν_m, free = 0
+            return self.closure.packing_limit / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
 
     def rhs(self, x, y, lam, p):
         m_t, e = p[0], p[1]
@@ -163,8 +167,7 @@ class IsotropicFreeSurface:
 
     def log_pressure(self, lam, T, e):
         """log p(ν(λ), T) for numpy λ (real or complex)."""
-        nu_m = self.closure.packing_limit
-        nu, free = nu_m / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
+        nu, free = self.packing(lam)
         return np.log(self.closure.pressure(nu, T, e, free))
 
     def refine_logit(self, lam: np.ndarray, pressure: np.ndarray, T: np.ndarray, e: float, steps: int = 4):

@@ -29,9 +29,7 @@ class IsotropicOutputs:
         y, a = self._interp(x)
         w, q = self.model.from_states(y)
         lam = self.model.refine_logit(a[:, 0], self.m_t * (1.0 - x), w**2, self.e)
-        with np.errstate(over="ignore"):
-            nu = self.model.closure.packing_limit / (1.0 + np.exp(-lam))
-            free = 1.0 / (1.0 + np.exp(lam))
+        nu, free = self.model.packing(lam)
         return w, q, nu, free, lam
 
     def fields(self, x):
