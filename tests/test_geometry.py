@@ -259,17 +259,22 @@ def _s_cubed(rule, temperature, beta):
 psd_factors = st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9)
 
 
+def _unit_psd(g):
+    """β = g gᵀ scaled to largest eigenvalue 1 (draws with a vanishing β are rejected)."""
+    gm = np.array(g).reshape(3, 3)
+    beta = gm @ gm.T
+    lam = np.linalg.eigvalsh(beta).max()
+    assume(lam > 1e-6)
+    return beta / lam
+
+
 @FAST
 @given(angles_deg, spacings, spacings, st.floats(1.0, 3.0), psd_factors, st.floats(1.0, 5.0))
 def test_default_rule_converged(alpha_deg, dt, da, r, g, t_over_beta):
     """Default (8, 6) rule vs (24, 16): 1e-8 relative for r >= 1 and T >= max eig(beta)."""
     lat = lattice(dt, da, alpha_deg)
     assume(no_touch(lat, r))
-    gm = np.array(g).reshape(3, 3)
-    beta = gm @ gm.T
-    lam = np.linalg.eigvalsh(beta).max()
-    assume(lam > 1e-6)
-    beta = beta / lam  # max eigenvalue 1
+    beta = _unit_psd(g)
     temperature = t_over_beta
     coarse, fine = lattice_rule(lat, r, n_edge=8, n_xi=6), lattice_rule(lat, r, n_edge=24, n_xi=16)
     m3c, m3f = coarse.moment(3), fine.moment(3)
@@ -288,11 +293,7 @@ def test_default_rule_accuracy_in_hard_regimes(alpha_deg, dt, da, r, g, t_over_b
     """
     lat = lattice(dt, da, alpha_deg)
     assume(no_touch(lat, r))
-    gm = np.array(g).reshape(3, 3)
-    beta = gm @ gm.T
-    lam = np.linalg.eigvalsh(beta).max()
-    assume(lam > 1e-6)
-    beta = beta / lam
+    beta = _unit_psd(g)
     coarse, fine = lattice_rule(lat, r, 8, 6), lattice_rule(lat, r, 24, 16)
     finer = lattice_rule(lat, r, 40, 24)
     m3f = fine.moment(3)
