@@ -15,7 +15,7 @@ from scipy.optimize import brentq
 
 from granmodel import registry
 from granmodel.boundaries.base import QuadratureOptions
-from granmodel.closures.base import IsotropicClosure
+from granmodel.closures.base import IsotropicClosure, SecondMomentClosure
 from granmodel.models.isotropic_free_surface import IsotropicFreeSurface, ParameterLayout
 from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT, IsotropicOutputs
 from granmodel.parameters.problem import Problem
@@ -64,21 +64,38 @@ def _collision_rule(kind: str, boundary_json: str, quadrature_json: str):
 
 
 class Simulation:
-    """Solve one :class:`Problem`; ``solve(warm_start=…)`` reuses a previous solution."""
+    """Solve one :class:`Problem`; ``solve(warm_start=…)`` reuses a previous solution.
 
-    def __init__(self, problem: Problem):
+    Problems with a second-moment closure ('anisotropic', 'dense') are dispatched to
+    :class:`granmodel.anisotropic_simulation.AnisotropicSimulation`.
+    """
+
+    def __new__(cls, problem: Problem):
+        if cls is Simulation and issubclass(registry.closures[problem.closure.name], SecondMomentClosure):
+            from granmodel.anisotropic_simulation import AnisotropicSimulation
+
+            return super().__new__(AnisotropicSimulation)
+        return super().__new__(cls)
+
+    def _setup_common(self, problem: Problem) -> None:
         self.problem = problem
-        spec, opts = problem.closure, problem.solver
         self.boundary = registry.boundaries[problem.boundary.kind](problem.boundary)
         self.rule = _collision_rule(problem.boundary.kind, problem.boundary.model_dump_json(),
-                                    opts.quadrature.model_dump_json())
+                                    problem.solver.quadrature.model_dump_json())
         self.n_nodes = compiled_rule_size(self.rule.size)
+        self.beta = problem.beta()
+        self.tangential_rank, self.projector = self.rule.tangential_rank()
+
+    def __init__(self, problem: Problem):
+        if problem.bed.inclination_deg != 0.0:
+            raise ValueError(f"bed.inclination_deg = {problem.bed.inclination_deg:g}: the isotropic model "
+                             "(Chapter 5) is for horizontal floors (no shear stress); use closure 'anisotropic'")
+        self._setup_common(problem)
+        spec, opts = problem.closure, problem.solver
         key = (spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind)
         self.model, self.compiled, self.base_fn = _compiled(*key, opts.mesh_intervals, opts.degree,
                                                             opts.mesh_grading, self.n_nodes)
         self._coarse_key = key + (max(opts.mesh_intervals // 2, 4), opts.degree, opts.mesh_grading, self.n_nodes)
-        self.beta = problem.beta()
-        self.tangential_rank, self.projector = self.rule.tangential_rank()
         self.p = ca.DM(self.model.layout.pack(problem.bed.mass_holdup, problem.particles.restitution,
                                               self.boundary.restitution, self.beta, self.rule, self.projector))
 
@@ -99,14 +116,20 @@ class Simulation:
             "u_t": 0.0, "u_tau": 0.0, "slip": 0.0, "slip_direction_deg": 0.0, "q_base": 0.0,
             "converged": True, "state": "compact",
         }
+        summary = self._compact_summary(summary)
         profiles = {"z": z, "m": nu_m * z, "nu": np.full_like(z, nu_m), "T": np.zeros_like(z),
                     "T_sqrt": np.zeros_like(z), "q": np.zeros_like(z),
                     "u_t": np.zeros_like(z), "u_tau": np.zeros_like(z)}
         report = SolverReport(True, 0, 0.0, 0, 0, 0, "compact-bed", time.perf_counter() - t0,
                               message=reason, error_estimate=0.0)
         identities = {"base_normal_stress": 0.0, "mass_integral": 0.0, "energy_balance": 0.0}
+        for key in ("khat11", "khat22", "khat33", "k12", "k13", "k23", "dT_dz", "T_n", "T_t", "T_tau"):
+            profiles[key] = np.zeros_like(z)
         return Solution(self.problem, summary, report, ["compact_unthermalized", reason],
                         profiles=profiles, identities=identities)
+
+    def _compact_summary(self, summary: dict) -> dict:
+        return summary
 
     # --- initial guess ---------------------------------------------------------------------
     def _dissipation_profile(self, x, w, m_t):
@@ -244,18 +267,13 @@ class Simulation:
         out = self._outputs(self.compiled, X)
         summary = out.summary()
         r = np.asarray(self.compiled.residual(X, self.p)).ravel()
-        top_q = float(self.model.from_states(self.compiled.unpack(X)["nodes"][-1])[1])
+        flags += self._flags(out)
         report = SolverReport(
             converged=bool(result.converged), iterations=result.iterations, residual=float(np.max(np.abs(r))),
             mesh_points=self.compiled.n_intervals * self.compiled.degree + self.compiled.n_intervals + 1,
             mesh_intervals=self.compiled.n_intervals, degree=self.compiled.degree, method=result.method,
             wall_time_s=0.0, message=result.message,
-            boundary_residuals={
-                "energy_base": abs(float(r[0])),  # [q(0) − 2(M·v + F_ii − D_ii)]/w(0), (3.3)
-                "flux_top": abs(top_q),  # q(1) = 0, (5.20)
-                "slip_t": abs(float(out.base["M"][0])) / self.problem.bed.mass_holdup,  # M_t = S_nt = 0
-                "slip_tau": abs(float(out.base["M"][1])) / self.problem.bed.mass_holdup,
-            },
+            boundary_residuals=self._boundary_residuals(X, r),
         )
         if self.tangential_rank < 2:
             flags.append("slip_partly_indeterminate: the wall transmits no tangential momentum along "
@@ -268,6 +286,18 @@ class Simulation:
         if not report.converged:
             flags.append(f"not converged: {result.message}")
         return Solution(self.problem, summary, report, flags, outputs=out, state=X)
+
+    def _boundary_residuals(self, X, r) -> dict:
+        out = self._outputs(self.compiled, X)
+        return {
+            "energy_base": abs(float(r[0])),  # [q(0) − 2(M·v + F_ii − D_ii)]/w(0), (3.3)
+            "flux_top": abs(float(self.model.from_states(self.compiled.unpack(X)["nodes"][-1])[1])),  # (5.20)
+            "slip_t": abs(float(out.base["M"][0])) / self.problem.bed.mass_holdup,  # M_t = S_nt = 0
+            "slip_tau": abs(float(out.base["M"][1])) / self.problem.bed.mass_holdup,
+        }
+
+    def _flags(self, out) -> list:
+        return []
 
     def _error_estimate(self, X, summary) -> float:
         """Max relative change of the summary on a mesh with half the intervals."""

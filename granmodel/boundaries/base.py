@@ -52,6 +52,13 @@ class Boundary(ABC):
     def collision_rule(self, quadrature: QuadratureOptions) -> CollisionRule:
         """Directions and weights of the collision-frequency measure (3.20)."""
 
+    def contact_distance(self) -> float:
+        """σ̄ = (d + σ)/2 in flow-particle diameters, (1 + r)/(2r) with r = σ/d: the lever arm of the
+        velocity-gradient term of M (3.29), (3.32).  1 for boundaries without a size ratio (flat wall,
+        where k = n and the term vanishes)."""
+        r = getattr(self.params, "size_ratio", None)
+        return 1.0 if r is None else (1.0 + r) / (2.0 * r)
+
     def symmetries(self) -> list:
         """Orthogonal 3×3 maps (t, τ, n components, n fixed) that carry the array onto itself.
 

@@ -18,6 +18,18 @@ S_ij = Σ W s k_i k_j, S³_ij = Σ W s³ k_i k_j, from which
 
 ((1−e_w) − 2 = −(1+e_w) in (3.34)), so tr D = (1+e_w)(1−e_w)/√(2π) νχ Σ W s³:
 only inelastic wall collisions dissipate.  v = U − u is the slip (3.2).
+
+For an anisotropic flow (Chapters 4, 6) M keeps its other first-order terms
+(:func:`momentum_rate`): the deviatoric second moment, √π/2 K̂_lm I_ilm, and the
+change of the mean velocity between the contact point x + σ̄k and x + σ̄n,
+u(x + σ̄k) = u + σ̄ (k − n)·∇u, which enters through the slip at the contact:
+
+    M_i += (1+e_w)/√π νχ [√π/2 K̂_lm I_ilm − √2 σ̄ ∂u_j/∂x_3 Σ W s (k_3 − 1) k_i k_j]   (3.29), (3.32)
+
+σ̄ = (d + σ)/2 is the centre-to-centre distance at contact (in σ: (1 + r)/(2r),
+r = σ/d).  The sign follows from the Taylor expansion and agrees with the printed
+(4.25) (−√2(𝓘 − I) with (4.27), (4.28)); (3.29) prints +√2σI (docs/reconstructions.md).
+F and D stay at their lowest order (no K̂, Φ = 0), as the thesis states.
 """
 from __future__ import annotations
 
@@ -70,10 +82,33 @@ def geometric_drive(rule, T, beta):
     return T * r.mu + ca.mtimes(r.I3, ca.vec(beta))
 
 
+def _casadi(a):
+    return a if isinstance(a, (ca.SX, ca.MX)) else ca.DM(a)
+
+
+def normal_weighted_moment(rule, T, beta):
+    """Σ W s k_3 k_i k_j (3×3), the k_3 part of the velocity-gradient integral (3.32).
+
+    k_3 = (k_3²)^{1/2} from the monomials: every accessible direction has k_3 >= 0."""
+    r = _arrays(rule)
+    b6 = ca.vertcat(*[beta[i, j] * (1.0 if i == j else 2.0) for i, j in PAIRS])
+    s = ca.sqrt(T + ca.mtimes(r.monomials, b6))
+    return _sym3(ca.mtimes(r.monomials.T, r.weights * s * ca.sqrt(r.monomials[:, 2])))
+
+
+def momentum_rate(rule, nu_chi, T, beta, Khat, slip, du_dz, contact_distance, e_w):
+    """M_i (3.29)–(3.32) to first order in K̂, the slip v and σ̄∇u (1-D flow: ∇u = ∂u/∂x_3 only)."""
+    beta, Khat, v, g = _casadi(beta), _casadi(Khat), _casadi(slip), _casadi(du_dz)
+    S, _ = field_moments(rule, T, beta)
+    drive = geometric_drive(rule, T, beta) + ca.mtimes(_arrays(rule).I3, ca.vec(Khat))
+    gradient = ca.mtimes(normal_weighted_moment(rule, T, beta) - S, g)  # Σ W s (k_3 − 1) k_i k_j ∂u_j/∂z
+    return (1 + e_w) / sqrt(pi) * nu_chi * (sqrt(pi) / 2 * drive + sqrt(2.0) * ca.mtimes(S, v)
+                                            - sqrt(2.0) * contact_distance * gradient)
+
+
 def transfer_rates(rule, nu_chi, T, beta, slip, e_w) -> TransferRates:
     """M_i, F_ij, D_ij of (3.29), (3.33), (3.34) at the wall (see module docstring)."""
-    beta = beta if isinstance(beta, (ca.SX, ca.MX)) else ca.DM(beta)
-    v = slip if isinstance(slip, (ca.SX, ca.MX)) else ca.DM(slip)
+    beta, v = _casadi(beta), _casadi(slip)
     S, S3 = field_moments(rule, T, beta)
     M = (1 + e_w) / sqrt(pi) * nu_chi * (sqrt(pi) / 2 * geometric_drive(rule, T, beta) + sqrt(2.0) * ca.mtimes(S, v))
     bS = ca.mtimes(beta, S)

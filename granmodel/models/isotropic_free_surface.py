@@ -75,7 +75,7 @@ class ParameterLayout:
         weights = p[o:o + n]
         mu = p[o + n:o + n + 3]
         I3 = ca.reshape(p[o + n + 3:o + n + 30], 3, 9)
-        q = p[o + n + 30:]
+        q = p[o + n + 30:o + n + 33]
         proj = ca.vertcat(ca.horzcat(q[0], q[2]), ca.horzcat(q[2], q[1]))
         return m_t, e, e_w, beta, RuleArrays(mono, weights, mu, I3), proj
 

@@ -20,3 +20,5 @@ class Bed(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     mass_holdup: float = Field(gt=0.0, description="m_t = ∫ν dz in particle diameters (4.50)")
+    inclination_deg: float = Field(0.0, ge=0.0, lt=90.0, description=(
+        "Φ, floor inclination to the horizontal (4.1), (4.5); t points down the slope; Chapters 5-6 use 0"))

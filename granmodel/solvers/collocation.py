@@ -1,7 +1,10 @@
 """Gauss–Legendre collocation of a semi-explicit DAE boundary-value problem, built once in CasADi.
 
 A model supplies ``rhs(x, y, a, p)``, ``algebraic(x, y, a, p)`` and
-``boundary_residual(y(0), y(1), p)`` → (base, top) residuals on x ∈ [0, 1].  The discretisation has the
+``boundary_residual(y(0), y(1), p[, a_base, a_top])`` → (base, top) residuals on a
+mesh [x_0, x_N] (default the mass mesh on [0, 1]).  A model with ``n_end_algebraic``
+> 0 also has algebraic unknowns at the two end nodes, constrained by
+``algebraic(x_end, y_end, a_end, p)`` and passed to ``boundary_residual``.  The discretisation has the
 differential states at the mesh nodes and at d Legendre points per interval and
 the algebraic unknowns at the Legendre points only (never at the free surface
 x = 1, where ν = 0).  Unknowns and equations are interleaved interval by
@@ -45,10 +48,13 @@ def mass_mesh(n_intervals: int, grading: float = 2.0) -> np.ndarray:
 class CollocationProblem:
     """The discretised BVP R(X; p) = 0 with its exact sparse Jacobian."""
 
-    def __init__(self, model, n_intervals: int, degree: int, grading: float = 2.0):
+    def __init__(self, model, n_intervals: int, degree: int, grading: float = 2.0, mesh=None):
         t0 = time.perf_counter()
         self.model, self.n_intervals, self.degree = model, n_intervals, degree
-        self.mesh = mass_mesh(n_intervals, grading)
+        self.mesh = mass_mesh(n_intervals, grading) if mesh is None else np.asarray(mesh, float)
+        if len(self.mesh) != n_intervals + 1 or np.any(np.diff(self.mesh) <= 0):
+            raise ValueError("mesh must be increasing with n_intervals + 1 nodes")
+        self.n_end_algebraic = nb = getattr(model, "n_end_algebraic", 0)
         self.tau, C, D = legendre_tableau(degree)
         ns, na = model.n_states, model.n_algebraic
         p = ca.SX.sym("p", model.layout.size)
@@ -56,6 +62,12 @@ class CollocationProblem:
         y_start = ca.SX.sym("y0", ns)
         blocks.append(y_start)
         y_first = y_start
+        extra = []
+        if nb:
+            a_base = ca.SX.sym("a_base", nb)
+            blocks.append(a_base)
+            extra = [a_base]
+            eqs.append(model.algebraic(self.mesh[0], y_first, a_base, p))
         eqs.append(None)  # base conditions go first; filled once y(1) exists
         for i in range(n_intervals):
             h = self.mesh[i + 1] - self.mesh[i]
@@ -75,8 +87,13 @@ class CollocationProblem:
             y_start = ca.SX.sym(f"y{i + 1}", ns)
             blocks.append(y_start)
             eqs.append(y_start - y_end)
-        base, top = model.boundary_residual(y_first, y_start, p)
-        eqs[0] = base
+        if nb:
+            a_top = ca.SX.sym("a_top", nb)
+            blocks.append(a_top)
+            extra.append(a_top)
+            eqs.append(model.algebraic(self.mesh[-1], y_start, a_top, p))
+        base, top = model.boundary_residual(y_first, y_start, p, *extra)
+        eqs[1 if nb else 0] = base
         eqs.append(top)
         X = ca.vertcat(*blocks)
         R = ca.vertcat(*eqs)
@@ -86,10 +103,21 @@ class CollocationProblem:
         self.residual = ca.Function("residual", [X, p], [R])
         J = ca.jacobian(R, X)
         self.residual_jacobian = ca.Function("residual_jacobian", [X, p], [R, J])
+        self._jacobian_values = ca.Function("jacobian_values", [X, p], [R, ca.vertcat(*J.nonzeros())])
+        sparsity = J.sparsity()
+        self._csc_structure = (np.array(sparsity.row()), np.array(sparsity.colind()), J.shape)
         self.jacobian_nnz = J.nnz()
         self._X, self._R, self._p = X, R, p
         self._rootfinder = None
         self.build_time = time.perf_counter() - t0
+
+    def residual_and_jacobian(self, X, p):
+        """R (numpy) and the Jacobian as scipy CSC (CasADi's column-compressed pattern, no conversion)."""
+        import scipy.sparse as sp
+
+        r, values = self._jacobian_values(X, p)
+        row, colind, shape = self._csc_structure
+        return np.asarray(r).ravel(), sp.csc_matrix((np.asarray(values).ravel(), row, colind), shape=shape)
 
     # --- layout ------------------------------------------------------------------------
     @property
@@ -98,18 +126,27 @@ class CollocationProblem:
 
     def unpack(self, X: np.ndarray) -> dict:
         """Node states (N+1, ns), collocation states (N, d, ns) and algebraics (N, d, na)."""
-        ns, na, d, N = self.model.n_states, self.model.n_algebraic, self.degree, self.n_intervals
+        ns, na, d, N, nb = self.model.n_states, self.model.n_algebraic, self.degree, self.n_intervals, \
+            self.n_end_algebraic
         X = np.asarray(X, float).ravel()
+        ends = np.concatenate([X[ns:ns + nb], X[len(X) - nb:]])
+        X = np.concatenate([X[:ns], X[ns + nb:len(X) - nb]])
         body = X[: N * self._stride].reshape(N, self._stride)
         nodes = np.vstack([body[:, :ns], X[N * self._stride:][None, :]])
         inner = body[:, ns:].reshape(N, d, ns + na)
-        return {"nodes": nodes, "states": inner[:, :, :ns], "algebraic": inner[:, :, ns:]}
+        return {"nodes": nodes, "states": inner[:, :, :ns], "algebraic": inner[:, :, ns:],
+                "end_algebraic": ends.reshape(2, nb)}
 
-    def pack(self, nodes: np.ndarray, states: np.ndarray, algebraic: np.ndarray) -> np.ndarray:
-        N = self.n_intervals
+    def pack(self, nodes: np.ndarray, states: np.ndarray, algebraic: np.ndarray,
+             end_algebraic: np.ndarray | None = None) -> np.ndarray:
+        """Inverse of :meth:`unpack`; ``end_algebraic`` (2, n_end_algebraic) at the base and top nodes."""
+        N, ns, nb = self.n_intervals, self.model.n_states, self.n_end_algebraic
         inner = np.concatenate([states, algebraic], axis=2).reshape(N, -1)
-        body = np.hstack([nodes[:-1], inner])
-        return np.concatenate([body.ravel(), nodes[-1]])
+        body = np.hstack([nodes[:-1], inner]).ravel()
+        ends = np.zeros((2, 0)) if end_algebraic is None else np.asarray(end_algebraic, float).reshape(2, -1)
+        if ends.shape[1] != nb:
+            raise ValueError(f"{nb} algebraic values expected at each end")
+        return np.concatenate([body[:ns], ends[0], body[ns:], nodes[-1], ends[1]])
 
     def collocation_x(self) -> np.ndarray:
         """x of the Legendre points, shape (N, d)."""
@@ -117,7 +154,7 @@ class CollocationProblem:
         return self.mesh[:-1, None] + h[:, None] * self.tau[None, 1:]
 
     def _locate(self, x):
-        x = np.clip(np.asarray(x, float), 0.0, 1.0)
+        x = np.clip(np.asarray(x, float), self.mesh[0], self.mesh[-1])
         i = np.clip(np.searchsorted(self.mesh, x, side="right") - 1, 0, self.n_intervals - 1)
         return i, (x - self.mesh[i]) / (self.mesh[i + 1] - self.mesh[i])
 

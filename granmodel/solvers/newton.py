@@ -1,7 +1,10 @@
 """Newton iterations on R(X; p) = 0 with the exact sparse Jacobian.
 
-``solve_newton`` first tries CasADi's compiled full-step Newton ('fast_newton',
-sparse QR; fast for the warm re-solves of a sweep); if that does not converge, it falls back to a damped
+``solve_newton`` first tries a fast full-step method for warm starts — CasADi's compiled
+'fast_newton' (sparse QR), or, for problems whose ``fast_method`` is "chord", a chord
+Newton that factors the block-banded Jacobian once with SuperLU in its natural
+(banded) order and reuses the factors while the residual contracts — and if that does
+not converge, it falls back to a damped
 Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
 residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
 """
@@ -10,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 
@@ -36,7 +38,11 @@ def _norm(r: np.ndarray) -> float:
 def solve_newton(problem, x0: np.ndarray, p: np.ndarray, tolerance: float, max_iterations: int,
                  fast: bool = True) -> NewtonResult:
     """Solve the collocation system from ``x0`` (fast compiled Newton, then damped Newton)."""
-    if fast:
+    if fast and getattr(problem, "fast_method", "casadi") == "chord":
+        res = chord_newton(problem, x0, p, tolerance, max_iterations)
+        if res.converged:
+            return res
+    elif fast:
         rf = problem.rootfinder(tolerance, max_iterations)
         x = np.asarray(rf(x0, p)).ravel()
         stats = rf.stats()
@@ -44,6 +50,37 @@ def solve_newton(problem, x0: np.ndarray, p: np.ndarray, tolerance: float, max_i
         if res <= tolerance:
             return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-fast-newton")
     return damped_newton(problem, x0, p, tolerance, max_iterations)
+
+
+def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float = 0.25) -> NewtonResult:
+    """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``."""
+    x = np.asarray(x0, float).copy()
+    r = _residual(problem, x, p)
+    res, lu, factorisations = _norm(r), None, 0
+    for it in range(1, max_iterations + 1):
+        if res <= tolerance:
+            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)")
+        if not np.isfinite(res):
+            break
+        if lu is None:
+            J = problem.residual_and_jacobian(x, p)[1]
+            try:
+                lu = spla.splu(J, permc_spec="NATURAL")
+            except RuntimeError:
+                break
+            factorisations += 1
+        trial = x + lu.solve(-r)
+        r_trial = _residual(problem, trial, p)
+        res_trial = _norm(r_trial)
+        if not res_trial < res:
+            if factorisations and lu is not None and it > 1 and res_trial >= res:
+                lu = None  # stale factors: refactor at the current point
+                continue
+            break
+        if res_trial > contraction * res:
+            lu = None
+        x, r, res = trial, r_trial, res_trial
+    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence")
 
 
 def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:
@@ -57,10 +94,9 @@ def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return NewtonResult(x, True, it - 1, res, "damped-newton", history=history)
-        r_dm, J_dm = problem.residual_jacobian(x, p)
-        J = sp.csc_matrix(J_dm.sparse())
+        r_now, J = problem.residual_and_jacobian(x, p)
         try:
-            step = spla.spsolve(J, -np.asarray(r_dm).ravel())
+            step = spla.spsolve(J, -r_now)
         except RuntimeError as exc:  # singular factorisation
             return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history)
         if not np.all(np.isfinite(step)):

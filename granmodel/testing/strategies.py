@@ -121,8 +121,12 @@ def particles():
     return model_strategy(Particles, {"restitution": SENSIBLE["restitution"]})
 
 
-def beds():
-    return model_strategy(Bed, {"mass_holdup": SENSIBLE["mass_holdup"]})
+def beds(inclined: bool = False):
+    """Beds; horizontal unless ``inclined`` (the isotropic model has no shear stress)."""
+    ranges = {"mass_holdup": SENSIBLE["mass_holdup"]}
+    if not inclined:
+        ranges["inclination_deg"] = st.just(0.0)
+    return model_strategy(Bed, ranges)
 
 
 def vibrations():

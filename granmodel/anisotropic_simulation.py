@@ -1,0 +1,171 @@
+"""Simulation of the anisotropic (second-moment) free-surface problem of Chapters 4 and 6.
+
+Composes a :class:`~granmodel.closures.base.SecondMomentClosure` with a boundary
+into :class:`~granmodel.models.anisotropic_free_surface.AnisotropicFreeSurface`,
+compiled once per structure (closure, boundary class, mesh, quadrature size,
+truncation depth).  A cold solve starts from the isotropic (Chapter 5) solution of
+the same problem, K̂ = 0, with m_t continuation as the fallback; warm starts reuse
+a previous anisotropic solution.  The solve/refine/continuation logic is that of
+:class:`granmodel.simulation.Simulation`.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from granmodel import registry
+from granmodel.closures.base import ClosureSpec
+from granmodel.models.anisotropic_free_surface import AnisotropicFreeSurface, AnisotropicLayout
+from granmodel.models.anisotropic_outputs import TOP_VOLUME_FRACTION, AnisotropicOutputs
+from granmodel.solvers.collocation import CollocationProblem
+from granmodel.solvers.newton import solve_newton
+from granmodel.solvers.solution import Solution
+from granmodel.simulation import Simulation
+
+SUMMARY_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
+                "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
+VELOCITY_KEYS = ("u_t_base", "u_t_top", "u_tau_base", "u_tau_top", "mass_flow_t", "mass_flow_tau")
+
+
+def zeta_mesh(n_intervals: int, grading: float, zeta_top: float) -> np.ndarray:
+    """Mesh in ζ = −ln(1 − x) in three parts (a quarter, a half, a quarter of the intervals):
+
+    * x ∈ [0, 0.1], x = 0.1 s^{g+1}: the thin anisotropic layer at the floor (the "hooks");
+    * x ∈ [0.1, 0.99], x = 0.1 + 0.89(1 − (1 − s)^g): the dense bed and its transition to the
+      dilute top, refined upward as in the isotropic mass mesh;
+    * ζ ∈ [ln 100, ζ_top] uniform: the dilute top, where the fields relax slowly in ζ.
+    """
+    n_a = max(n_intervals // 4, 1)
+    n_c = max(n_intervals // 4, 1)
+    n_b = n_intervals - n_a - n_c
+    s_a, s_b = np.linspace(0.0, 1.0, n_a + 1), np.linspace(0.0, 1.0, n_b + 1)[1:]
+    x = np.concatenate([0.1 * s_a ** (grading + 1.0), 0.1 + 0.89 * (1.0 - (1.0 - s_b) ** grading)])
+    zeta = -np.log1p(-x)
+    return np.concatenate([zeta, np.linspace(zeta[-1], zeta_top, n_c + 1)[1:]])
+
+
+@lru_cache(maxsize=16)
+def _compiled(closure_name, radial_name, packing_limit, boundary_kind, n_intervals, degree, grading, n_nodes,
+              zeta_top):
+    radial = registry.radial_distributions[radial_name](packing_limit)
+    closure = registry.closures[closure_name](radial)
+    model = AnisotropicFreeSurface(closure, registry.boundaries[boundary_kind], AnisotropicLayout(n_nodes), zeta_top)
+    compiled = CollocationProblem(model, n_intervals, degree, mesh=zeta_mesh(n_intervals, grading, zeta_top))
+    compiled.fast_method = "chord"  # SuperLU on the banded Jacobian beats CasADi's sparse QR here
+    return model, compiled
+
+
+class AnisotropicSimulation(Simulation):
+    """Solve one anisotropic :class:`~granmodel.parameters.problem.Problem` (closure 'anisotropic', 'dense', …)."""
+
+    def __init__(self, problem):
+        self._setup_common(problem)
+        spec, opts = problem.closure, problem.solver
+        key = (spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind)
+        tail = (opts.degree, opts.mesh_grading, self.n_nodes, opts.truncation_depth)
+        self.model, self.compiled = _compiled(*key, opts.mesh_intervals, *tail)
+        self._coarse_key = key + (max(opts.mesh_intervals // 2, 4),) + tail
+        self.inclination = np.radians(problem.bed.inclination_deg)
+        self.p = ca.DM(self.model.layout.pack(
+            problem.bed.mass_holdup, problem.particles.restitution, self.boundary.restitution, self.beta, self.rule,
+            self.projector, self.inclination, self.boundary.contact_distance()))
+        self._isotropic = None
+
+    # --- initial guess ---------------------------------------------------------------------
+    def _with_mass(self, m_t: float) -> ca.DM:
+        p = ca.DM(self.p)
+        p[0] = m_t
+        return p
+
+    def isotropic_counterpart(self, m_t: float | None = None) -> Solution:
+        """The Chapter 5 solution of the same inputs (isotropic closure, same radial distribution)."""
+        spec = self.problem.closure
+        iso = self.problem.model_copy(update={"closure": ClosureSpec(
+            name="isotropic", radial_distribution=spec.radial_distribution, packing_limit=spec.packing_limit)})
+        if m_t is not None:
+            iso = iso.replace("bed.mass_holdup", m_t)
+        iso = iso.replace("bed.inclination_deg", 0.0).replace("solver.error_estimate", False)
+        return Simulation(iso).solve()
+
+    def initial_guess(self, m_t: float | None = None) -> np.ndarray:
+        """Isotropic solution (K̂ = 0, uniform slip), its fluxes scaled to f = q/(w(1 − x)²)."""
+        m_t = self.problem.bed.mass_holdup if m_t is None else m_t
+        iso = self.isotropic_counterpart(m_t)
+        if not iso.converged:
+            raise RuntimeError(f"isotropic initial guess did not converge: {iso.solver.message}")
+        out, u = iso._outputs, iso._outputs.base["u"]
+        z_plateau = 4.0  # above: f at its dilute plateau (q/(1 − x)² is round-off there)
+        w_c, q_c, _ = out.fields(np.array([1.0 - np.exp(-z_plateau)]))
+        f_c = q_c[0] / (w_c[0] * np.exp(-2.0 * z_plateau))
+
+        def profile(zeta):
+            x = 1.0 - np.exp(-zeta)
+            w, q, _ = out.fields(np.minimum(x, 1.0 - 1e-12))
+            y = np.zeros((len(zeta), self.model.n_states))
+            y[:, 0], y[:, 6], y[:, 7] = np.log(w), u[0], u[1]
+            with np.errstate(over="ignore"):
+                y[:, 8] = np.where(zeta > z_plateau, f_c, q / (w * np.exp(-2.0 * zeta)))
+            lam = iso._outputs.model.logit_from_pressure(m_t * np.cos(self.inclination) * np.exp(-zeta), w**2,
+                                                          self.problem.particles.restitution)
+            return y, lam
+
+        return self._pack(self.compiled, profile)
+
+    def _pack(self, compiled, profile) -> np.ndarray:
+        """Collocation unknowns from ``profile(ζ) -> (states (n, 14), λ (n,))``."""
+        zn, zc = compiled.mesh, compiled.collocation_x()
+        yn, lam_n = profile(zn)
+        yc, lam_c = profile(zc.ravel())
+        ns = self.model.n_states
+        return compiled.pack(yn, yc.reshape(zc.shape + (ns,)), lam_c.reshape(zc.shape + (1,)),
+                             np.array([[lam_n[0]], [lam_n[-1]]]))
+
+    def _warm_state(self, warm_start):
+        if warm_start is None or warm_start.state is None or not isinstance(warm_start._outputs, AnisotropicOutputs):
+            return None
+        other = warm_start._outputs
+        if len(warm_start.state) == self.compiled.n_unknowns and np.array_equal(other.compiled.mesh, self.compiled.mesh):
+            return warm_start.state
+        return self._pack(self.compiled, lambda z: other.state(np.minimum(z, other.zeta_top)))
+
+    # --- results ---------------------------------------------------------------------------
+    def _outputs(self, compiled, X):
+        model = self.model if compiled is self.compiled else _compiled(*self._coarse_key)[0]
+        return AnisotropicOutputs(model, compiled, X, self.p, self.problem.particles.restitution,
+                                  self.problem.bed.mass_holdup, self.inclination)
+
+    def _compact_summary(self, summary: dict) -> dict:
+        summary.update({k: 0.0 for k in SUMMARY_KEYS[6:] + VELOCITY_KEYS})
+        return summary
+
+    def _boundary_residuals(self, X, r) -> dict:
+        nb = 2  # tangential momentum rows, then the six flux rows (3.2)
+        top = np.abs(r[-6:])
+        return {"momentum_base": float(np.max(np.abs(r[1:1 + nb]))),
+                "second_moment_base": float(np.max(np.abs(r[1 + nb:1 + nb + 6]))),
+                "flux_top": float(np.max(top))}
+
+    def _flags(self, out) -> list:
+        flags = []
+        nu_top = float(out.model.packing(out.state(np.array([out.zeta_top]))[1])[0][0])
+        if nu_top > TOP_VOLUME_FRACTION:
+            flags.append(f"truncated top is denser (ν = {nu_top:.2e}) than the top definition ν = "
+                         f"{TOP_VOLUME_FRACTION:g}: increase solver.truncation_depth")
+        return flags
+
+    def _error_estimate(self, X, summary) -> float:
+        """Max relative change of the summary on a mesh with half the intervals."""
+        _, coarse = _compiled(*self._coarse_key)
+        fine = self.compiled.interpolant(X)
+        opts = self.problem.solver
+        res = solve_newton(coarse, self._pack(coarse, lambda z: (fine(z)[0], fine(z)[1][:, 0])), self.p,
+                           opts.tolerance, opts.max_iterations)
+        if not res.converged:
+            return float("inf")
+        other = self._outputs(coarse, res.x).summary()
+        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS), 1e-9 * summary["T_sqrt_base"])
+        errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in SUMMARY_KEYS]
+        errs += [abs(summary[k] - other[k]) / scale_u for k in VELOCITY_KEYS]
+        return float(max(errs))

@@ -1,0 +1,209 @@
+"""Profiles, summary quantities and conservation checks of a solved Chapter 4/6 problem."""
+from __future__ import annotations
+
+import numpy as np
+
+from granmodel.models.anisotropic_free_surface import khat_matrix
+from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT
+
+TOP_VOLUME_FRACTION = 1e-6  # "top" values: where ν = 1e-6, the thesis's start of integration (Ch 5)
+_GL = np.polynomial.legendre.leggauss(12)
+
+
+class AnisotropicOutputs:
+    """Evaluate a collocation solution X of AnisotropicFreeSurface at any ζ = −ln(1 − m/m_t)."""
+
+    def __init__(self, model, compiled, X, p, e: float, m_t: float, inclination_rad: float):
+        self.model, self.compiled, self.X, self.p = model, compiled, X, p
+        self.e, self.m_t = e, m_t
+        self.cos_phi, self.sin_phi = np.cos(inclination_rad), np.sin(inclination_rad)
+        self._interp = compiled.interpolant(X)
+        self._maps = {}
+        self._ends = compiled.unpack(X)["end_algebraic"][:, 0]
+        self.zeta_top = float(compiled.mesh[-1])
+        self._cumulative_z = np.concatenate([[0.0], np.cumsum(self._segment_z(compiled.mesh[:-1], compiled.mesh[1:]))])
+
+    # --- local fields -----------------------------------------------------------------------
+    def _local(self, zeta, y, lam):
+        """du/dz (n, 2), gradients (n, 6), dq/dz (n, 6), P_33 (n,), h (n,) at many points at once."""
+        zeta = np.atleast_1d(np.asarray(zeta, float))
+        if len(zeta) not in self._maps:
+            self._maps[len(zeta)] = self.model._local.map(len(zeta))
+        out = self._maps[len(zeta)](zeta[None, :], np.asarray(y, float).T, np.asarray(lam)[None, :],
+                                                self.p)
+        du, g, rate, p33, h = (np.asarray(o) for o in out)
+        return du.T, g.T, rate.T, p33.ravel(), h.ravel()
+
+    def _refined_logit(self, zeta, y, lam, steps=3):
+        """Newton (secant step 1e-7) on log P_33 = log(m_t cos Φ e^{−ζ}) from the interpolated λ."""
+        target = np.log(self.m_t * self.cos_phi) - zeta
+        for _ in range(steps):
+            r = np.log(self._local(zeta, y, lam)[3]) - target
+            r2 = np.log(self._local(zeta, y, lam + 1e-7)[3]) - target
+            lam = lam - r * 1e-7 / (r2 - r)
+        return lam
+
+    def state(self, zeta):
+        """States y (n, 14), λ (n,) at ζ (the end values of λ are unknowns of the solve)."""
+        zeta = np.atleast_1d(np.asarray(zeta, float))
+        y, a = self._interp(zeta)
+        lam = a[:, 0].copy()
+        lam[zeta <= self.compiled.mesh[0]] = self._ends[0]
+        lam[zeta >= self.zeta_top] = self._ends[1]
+        inner = (zeta > self.compiled.mesh[0]) & (zeta < self.zeta_top)
+        if np.any(inner):
+            lam[inner] = self._refined_logit(zeta[inner], y[inner], lam[inner])
+        return y, lam
+
+    def fields(self, zeta) -> dict:
+        """ν, T, K̂ components, u, q and gradients at ζ (numpy arrays)."""
+        zeta = np.atleast_1d(np.asarray(zeta, float))
+        y, lam = self.state(zeta)
+        nu, free = self.model.packing(lam)
+        w = np.exp(y[:, 0])
+        T = w**2
+        k = {name: T * y[:, i] for i, name in enumerate(("khat22", "khat33", "k12", "k23", "k13"), start=1)}
+        du, g, _, _, _ = self._local(zeta, y, lam)
+        q = (w * np.exp(-2.0 * zeta))[:, None] * y[:, 8:14]
+        out = {"nu": nu, "free": free, "w": w, "T": T, "u_t": y[:, 6], "u_tau": y[:, 7],
+               "du_t_dz": du[:, 0], "du_tau_dz": du[:, 1], "dT_dz": 2.0 * w * g[:, 0], "q": q[:, 0],
+               "fluxes": q, "khat11": -k["khat22"] - k["khat33"], **k}
+        out["T_t"], out["T_tau"], out["T_n"] = T + out["khat11"], T + k["khat22"], T + k["khat33"]
+        return out
+
+    def local_state(self, z: float) -> dict:
+        """ν, G, T, K̂ (3×3), ∇T at height z: the inputs of the velocity distributions (2.88)–(2.90)."""
+        f = self.fields(np.array([self.zeta_at_height(z)]))
+        Khat = khat_matrix(*(f[n][0] for n in ("khat22", "khat33", "k12", "k23", "k13"))).astype(float)
+        G = float(self.model.closure.radial.G(f["nu"][0], f["free"][0]))
+        return {"nu": float(f["nu"][0]), "G": G, "T": float(f["T"][0]), "Khat": Khat,
+                "gradT": np.array([0.0, 0.0, float(f["dT_dz"][0])]), "e": self.e}
+
+    # --- heights -------------------------------------------------------------------------
+    def _h(self, zeta):
+        """dz/dζ = m_t e^{−ζ}/ν."""
+        y, lam = self.state(zeta)
+        return self._local(zeta, y, lam)[4]
+
+    def _segment_z(self, a, b):
+        g, wgl = _GL
+        a, b = np.atleast_1d(a), np.atleast_1d(b)
+        nodes = 0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]
+        return 0.5 * (b - a) * (self._h(nodes.ravel()).reshape(nodes.shape) @ wgl)
+
+    def height(self, zeta):
+        """z(ζ) = ∫_0^ζ m_t e^{−ζ'}/ν dζ'."""
+        zeta = np.atleast_1d(np.asarray(zeta, float))
+        mesh = self.compiled.mesh
+        i = np.clip(np.searchsorted(mesh, zeta, side="right") - 1, 0, len(mesh) - 2)
+        return self._cumulative_z[i] + self._segment_z(mesh[i], zeta)
+
+    def zeta_at_height(self, z: float) -> float:
+        from scipy.optimize import brentq
+
+        return float(brentq(lambda s: float(self.height(s)[0]) - z, 0.0, self.zeta_top, xtol=1e-13))
+
+    def _dense_zeta(self, per_interval: int = 8) -> np.ndarray:
+        mesh = self.compiled.mesh
+        pts = [np.linspace(mesh[i], mesh[i + 1], per_interval, endpoint=False) for i in range(len(mesh) - 1)]
+        return np.concatenate(pts + [[mesh[-1]]])
+
+    def top_zeta(self) -> float:
+        """ζ where ν = TOP_VOLUME_FRACTION (ζ_top if the truncated top is denser)."""
+        from scipy.optimize import brentq
+
+        zs = self._dense_zeta(2)
+        nu = self.model.packing(self.state(zs)[1])[0]
+        if nu[-1] >= TOP_VOLUME_FRACTION:
+            return self.zeta_top
+        k = int(np.nonzero(nu < TOP_VOLUME_FRACTION)[0][0])
+        return float(brentq(lambda s: np.log(self.model.packing(self.state(s)[1])[0][0] / TOP_VOLUME_FRACTION),
+                            zs[k - 1], zs[k], xtol=1e-12))
+
+    def density_peak(self) -> float:
+        """ζ of the maximum of ν (0 if ν decreases from the base)."""
+        from scipy.optimize import minimize_scalar
+
+        zs = self._dense_zeta(8)
+        nu = self.model.packing(self.state(zs)[1])[0]
+        k = int(np.argmax(nu))
+        if k == 0:
+            return 0.0
+        lo, hi = zs[max(k - 1, 0)], zs[min(k + 1, len(zs) - 1)]
+        res = minimize_scalar(lambda s: -self.model.packing(self.state(s)[1])[0][0], bounds=(lo, hi),
+                              method="bounded", options={"xatol": 1e-12})
+        return float(res.x)
+
+    def mass_flow(self) -> np.ndarray:
+        """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top."""
+        g, wgl = _GL
+        mesh = self.compiled.mesh
+        a, b = mesh[:-1], mesh[1:]
+        nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
+        weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
+        y = self._interp(nodes)[0]
+        tail = self._interp(np.array([self.zeta_top]))[0][0, 6:8] * np.exp(-self.zeta_top)
+        return self.m_t * ((weights * np.exp(-nodes)) @ y[:, 6:8] + tail)
+
+    # --- results -------------------------------------------------------------------------
+    def summary(self) -> dict:
+        z_top = self.top_zeta()
+        z_peak = self.density_peak()
+        z99 = -np.log(1.0 - MASS_FRACTION_HEIGHT)
+        f = self.fields(np.array([0.0, z_top, z_peak]))
+        heights = self.height(np.array([z_peak, z99]))
+        flow = self.mass_flow()
+        out = {"T_sqrt_base": f["w"][0], "T_sqrt_top": f["w"][1], "T_base": f["T"][0], "T_top": f["T"][1],
+               "nu_base": f["nu"][0], "nu_max": f["nu"][2], "beta_d": heights[0], "beta": heights[1],
+               "u_t": f["u_t"][0], "u_tau": f["u_tau"][0], "slip": np.hypot(f["u_t"][0], f["u_tau"][0]),
+               "q_base": f["q"][0], "mass_flow_t": flow[0], "mass_flow_tau": flow[1]}
+        for name in ("T_n", "T_t", "T_tau", "u_t", "u_tau"):
+            out[f"{name}_base"], out[f"{name}_top"] = f[name][0], f[name][1]
+        return {k: float(v) for k, v in out.items()}
+
+    def profiles(self) -> dict:
+        zs = self._dense_zeta()
+        zs = zs[zs <= self.top_zeta()]
+        f = self.fields(zs)
+        keys = ("nu", "T", "T_n", "T_t", "T_tau", "khat11", "khat22", "khat33", "k12", "k13", "k23",
+                "u_t", "u_tau", "q", "dT_dz")
+        out = {"z": self.height(zs), "m": self.m_t * (1.0 - np.exp(-zs))}
+        out.update({k: f[k] for k in keys})
+        out["T_sqrt"] = f["w"]
+        return out
+
+    def identities(self, profiles: dict) -> dict:
+        """Relative residuals: P_nn(0) = m_t cos Φ, ∫ν dz = m, q_ii(0) = ∫ −(dq_ii/dz) dz, S = S(m)."""
+        from scipy.integrate import simpson
+
+        closure, e = self.model.closure, self.e
+        f0 = self.fields(np.array([0.0]))
+        Khat0 = khat_matrix(*(f0[n][0] for n in ("khat22", "khat33", "k12", "k23", "k13"))).astype(float)
+        L0 = np.zeros((3, 3))
+        L0[0, 2], L0[1, 2] = f0["du_t_dz"][0], f0["du_tau_dz"][0]
+        P0 = closure.pressure_tensor(f0["nu"][0], f0["T"][0], Khat0, 0.5 * (L0 + L0.T), e, f0["free"][0])
+        mass = simpson(profiles["nu"], x=profiles["z"])
+        g, wgl = _GL
+        mesh = self.compiled.mesh
+        a, b = mesh[:-1], mesh[1:]
+        nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
+        weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
+        y, lam = self.state(nodes)
+        _, _, rates, _, h = self._local(nodes, y, lam)
+        loss = -float((weights * h) @ rates[:, 0])
+        shear = 0.0
+        fz = self.fields(nodes[::5])
+        for i, z in enumerate(nodes[::5]):
+            K = khat_matrix(*(fz[n][i] for n in ("khat22", "khat33", "k12", "k23", "k13"))).astype(float)
+            L = np.zeros((3, 3))
+            L[0, 2], L[1, 2] = fz["du_t_dz"][i], fz["du_tau_dz"][i]
+            P = closure.pressure_tensor(fz["nu"][i], fz["T"][i], K, 0.5 * (L + L.T), e, fz["free"][i])
+            shear = max(shear, abs(P[2, 0] + self.sin_phi * self.m_t * np.exp(-z)), abs(P[2, 1]))
+        q0 = float(f0["q"][0])
+        return {
+            "base_normal_stress": abs(P0[2, 2] - self.m_t * self.cos_phi) / self.m_t,
+            "mass_integral": abs(mass - profiles["m"][-1]) / self.m_t,
+            "energy_balance": abs(q0 - loss) / max(abs(q0), 1e-300),
+            "shear_stress": shear / self.m_t,
+        }
+
