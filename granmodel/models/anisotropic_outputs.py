@@ -37,10 +37,11 @@ class AnisotropicOutputs:
     def _refined_logit(self, zeta, y, lam, steps=3):
         """Newton (secant step 1e-7) on log P_33 = log(m_t cos Φ e^{−ζ}) from the interpolated λ."""
         target = np.log(self.m_t * self.cos_phi) - zeta
-        for _ in range(steps):
-            r = np.log(self._local(zeta, y, lam)[3]) - target
-            r2 = np.log(self._local(zeta, y, lam + 1e-7)[3]) - target
-            lam = lam - r * 1e-7 / (r2 - r)
+        with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
+            for _ in range(steps):
+                r = np.log(self._local(zeta, y, lam)[3]) - target
+                r2 = np.log(self._local(zeta, y, lam + 1e-7)[3]) - target
+                lam = lam - r * 1e-7 / (r2 - r)
         return lam
 
     def state(self, zeta):

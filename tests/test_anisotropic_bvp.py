@@ -1,0 +1,126 @@
+"""Anisotropic free-surface problem (Chapters 4, 6): physics checks of solved cases.
+
+One compiled problem (square array, 32 intervals) serves every case through warm
+starts; the cases are those of Figs 6.5–6.8 (non-driven) and 6.36–6.40 (driven).
+"""
+import numpy as np
+import pytest
+from scipy.integrate import simpson
+
+from granmodel.parameters.problem import Problem
+from granmodel.simulation import Simulation
+from tests.conftest import FIG51
+
+
+def _problem(closure="anisotropic", **changes) -> Problem:
+    p = Problem.model_validate({**FIG51, "closure": closure, "solver": {"error_estimate": False}})
+    for path, value in changes.items():
+        p = p.replace(path.replace("__", "."), value)
+    return p
+
+
+@pytest.fixture(scope="module")
+def normal():
+    return Simulation(_problem(vibration__theta_deg=0.0)).solve()
+
+
+@pytest.fixture(scope="module")
+def driven(normal):
+    return Simulation(_problem(vibration__phase_nt_deg=0.0)).solve(warm_start=normal)
+
+
+def test_converged_with_report(normal, driven):
+    for sol in (normal, driven):
+        assert sol.converged and sol.solver.residual < 1e-9
+        assert sol.solver.mesh_intervals == 32 and sol.flags == []
+        assert max(sol.solver.boundary_residuals.values()) < 1e-9
+
+
+def test_conservation_identities(normal, driven):
+    for sol in (normal, driven):
+        ident = sol.identities
+        assert ident["base_normal_stress"] < 1e-12  # P_nn(0) = m_t
+        assert ident["mass_integral"] < 1e-5  # ∫ν dz = m_t (Simpson on the profile grid)
+        assert ident["energy_balance"] < 1e-8  # q_ii(0) = ∫ −dq_ii/dz dz
+        assert ident["shear_stress"] < 1e-12  # S_nt = S_nτ = 0 everywhere
+
+
+def test_no_motion_when_tangential_vibration_is_out_of_phase(normal):
+    pr = normal.profiles
+    assert np.max(np.abs(pr["u_t"])) < 1e-10 and np.max(np.abs(pr["u_tau"])) < 1e-10
+    assert abs(normal.summary["mass_flow_t"]) < 1e-10
+
+
+def test_normal_vibration_heats_normal_direction_most_and_tangential_hook(normal):
+    s, pr = normal.summary, normal.profiles
+    assert s["T_n_base"] > s["T_t_base"] and s["T_n_base"] > s["T_tau_base"]
+    assert s["T_t_base"] == pytest.approx(s["T_tau_base"], rel=1e-9)  # no tangential vibration at θ = 0
+    near = pr["z"] < 1.0
+    i = int(np.argmax(pr["T_t"][near]))
+    assert 0 < i and pr["T_t"][near][i] > 1.2 * pr["T_t"][0]  # T_t rises off the floor, then falls (Fig 6.7)
+    assert s["T_n_top"] > s["T_t_top"]  # anisotropy persists to the free surface (Fig 6.10)
+
+
+def test_driven_flow_in_plane_of_vibration(driven):
+    s, pr = driven.summary, driven.profiles
+    assert s["u_t_base"] > 0.1 and abs(s["u_tau_base"]) < 1e-10 and abs(s["mass_flow_tau"]) < 1e-10
+    assert s["u_t_top"] != pytest.approx(s["u_t_base"], rel=1e-3)  # non-uniform velocity (Chapter 6)
+    flow = simpson(pr["nu"] * pr["u_t"], x=pr["z"])
+    assert flow == pytest.approx(s["mass_flow_t"], rel=1e-4)  # ∫ν u dz, up to the profiles' 1e-6 top
+
+
+def test_square_array_swapping_t_and_tau_swaps_results(driven):
+    swapped = Simulation(_problem(vibration__phi_deg=90.0, vibration__phase_nt_deg=90.0,
+                                  vibration__phase_ntau_deg=0.0)).solve(warm_start=driven)
+    a, b = driven.summary, swapped.summary
+    for x, y in (("T_t_base", "T_tau_base"), ("T_tau_base", "T_t_base"), ("u_t_top", "u_tau_top"),
+                 ("mass_flow_t", "mass_flow_tau"), ("T_n_base", "T_n_base")):
+        assert b[y] == pytest.approx(a[x], rel=1e-7)
+
+
+@pytest.mark.parametrize("angle", [60.0, 90.0])
+def test_arrays_symmetric_about_t_give_no_motion_in_tau(driven, angle):
+    sol = Simulation(_problem(boundary__kind="skew", boundary__angle_deg=angle,
+                              vibration__phase_nt_deg=0.0)).solve(warm_start=driven)
+    assert sol.converged
+    assert abs(sol.summary["u_tau_base"]) < 1e-9 and abs(sol.summary["mass_flow_tau"]) < 1e-9
+    assert abs(sol.summary["u_t_base"]) > 0.05
+
+
+def test_mesh_and_truncation_convergence(driven):
+    keys = ("T_sqrt_base", "T_n_base", "T_t_base", "nu_max", "beta", "u_t_base", "u_t_top", "mass_flow_t")
+    fine = Simulation(driven.problem.replace("solver.mesh_intervals", 64)).solve(warm_start=driven)
+    deep = Simulation(driven.problem.replace("solver.truncation_depth", 32.0)).solve(warm_start=driven)
+    for k in keys:
+        assert fine.summary[k] == pytest.approx(driven.summary[k], rel=1e-5)
+        assert deep.summary[k] == pytest.approx(driven.summary[k], rel=1e-7)
+
+
+def test_dense_closure_solves_and_differs(driven):
+    dense = Simulation(_problem("dense", vibration__phase_nt_deg=0.0)).solve(warm_start=driven)
+    assert dense.converged and dense.identities["energy_balance"] < 1e-8
+    assert dense.summary["T_sqrt_base"] != pytest.approx(driven.summary["T_sqrt_base"], rel=1e-3)
+
+
+def test_anisotropic_close_to_isotropic_far_from_floor(normal):
+    iso = Simulation(normal.problem.replace("closure", "isotropic")).solve()
+    assert normal.summary["beta"] == pytest.approx(iso.summary["beta"], rel=0.1)
+    assert normal.summary["T_sqrt_base"] == pytest.approx(iso.summary["T_sqrt_base"], rel=0.1)
+
+
+def test_local_state_feeds_velocity_distribution(normal):
+    from granmodel.closures.velocity_distribution import marginal_distribution
+
+    ls = normal._outputs.local_state(3.0)
+    C = np.linspace(-8, 8, 4001) * np.sqrt(ls["T"])
+    P = marginal_distribution(C, 2, ls["T"], ls["Khat"], ls["gradT"], ls["G"], ls["e"])
+    assert simpson(P, x=C) == pytest.approx(1.0, rel=1e-6)
+    assert simpson(C**2 * P, x=C) == pytest.approx(ls["T"] + ls["Khat"][2, 2], rel=1e-6)  # ⟨C_n²⟩ = T_n
+
+
+def test_inclined_bed_is_reported_not_faked():
+    sol = Simulation(_problem(bed__inclination_deg=3.0, vibration__phase_nt_deg=0.0)).solve()
+    if not sol.converged:
+        assert any("not converged" in f for f in sol.flags)
+    else:
+        assert sol.identities["shear_stress"] < 1e-10
