@@ -79,7 +79,7 @@ class AnisotropicFreeSurface:
 
     def __init__(self, closure: SecondMomentClosure, boundary_cls, layout: AnisotropicLayout, zeta_top: float):
         self.closure, self.boundary_cls, self.layout, self.zeta_top = closure, boundary_cls, layout, zeta_top
-        self._local = self._local_function()
+        self._local, self.normal_stress = self._local_function()
 
     # --- fields -------------------------------------------------------------------------
     def packing(self, lam):
@@ -88,12 +88,17 @@ class AnisotropicFreeSurface:
         with np.errstate(over="ignore"):
             return self.closure.packing_limit / (1.0 + exp(-lam)), 1.0 / (1.0 + exp(lam))
 
-    def _local_function(self) -> ca.Function:
-        """(ζ, y, λ, p) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), P_nn, h): one local solve, built once."""
+    def local_parameters(self, p):
+        """[m_t, e, cos Φ, sin Φ]: the only parameters the field equations need (the rule enters at the wall)."""
+        o = self.layout.size - 3
+        return ca.vertcat(p[0], p[1], p[o], p[o + 1])
+
+    def _local_function(self):
+        """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), P_nn, h): built once;
+        and (y, λ, ·) ↦ P_33."""
         zeta, lam = ca.SX.sym("zeta"), ca.SX.sym("lam")
-        y, p = ca.SX.sym("y", self.n_states), ca.SX.sym("p", self.layout.size)
-        m_t, e = p[0], p[1]
-        cos_phi, sin_phi = self.layout.unpack(p)[6:8]
+        y, p = ca.SX.sym("y", self.n_states), ca.SX.sym("local_p", 4)
+        m_t, e, cos_phi, sin_phi = p[0], p[1], p[2], p[3]
         eps = ca.exp(-zeta)
         w = ca.exp(y[0])
         T = w * w
@@ -114,10 +119,12 @@ class AnisotropicFreeSurface:
         rate = ca.vertcat(*tensor_to_vector(c["production"]))  # dq/dz from (2.18)
         rate = ca.substitute(rate, ca.vertcat(dU, grads), ca.vertcat(du, g))
         h = m_t * eps / nu
-        return ca.Function("local", [zeta, y, lam, p], [du, g, rate, c["P_nn"], h])
+        p_nn = ca.substitute(c["P_nn"], dU, ca.DM.zeros(2))  # P_33 does not depend on du/dz (D_33 = tr D = 0)
+        return (ca.Function("local", [zeta, y, lam, p], [du, g, rate, c["P_nn"], h]),
+                ca.Function("normal_stress", [y, lam, p], [p_nn]))
 
     def rhs(self, zeta, y, lam, p):
-        du, g, rate, _, h = self._local(zeta, y, lam, p)
+        du, g, rate, _, h = self._local(zeta, y, lam, self.local_parameters(p))
         w = ca.exp(y[0])
         T = w * w
         eps = ca.exp(-zeta)
@@ -131,7 +138,7 @@ class AnisotropicFreeSurface:
         """log P_33(ν, T, K̂) = log(m_t cos Φ (1 − x))  (4.5), (4.6)."""
         m_t = p[0]
         cos_phi = self.layout.unpack(p)[6]
-        return ca.log(self._local(zeta, y, lam, p)[3]) - ca.log(m_t * cos_phi) + zeta
+        return ca.log(self.normal_stress(y, lam, self.local_parameters(p))) - ca.log(m_t * cos_phi) + zeta
 
     # --- boundary -----------------------------------------------------------------------
     def base_rates(self, y0, lam0, p):
@@ -141,7 +148,7 @@ class AnisotropicFreeSurface:
         T0 = w0 * w0
         Khat = tensor_sx(khat_matrix(*[T0 * y0[k] for k in range(1, 6)]))
         u = ca.vertcat(y0[6], y0[7], 0.0)
-        du = ca.vertcat(self._local(0.0, y0, lam0, p)[0], 0.0)
+        du = ca.vertcat(self._local(0.0, y0, lam0, self.local_parameters(p))[0], 0.0)
         unit_M = transfer.momentum_rate(rule, 1.0, T0, beta, Khat, -u, du, sigma_bar, e_w)
         nu_chi = m_t * cos_phi / unit_M[2]  # (4.30)
         M = nu_chi * unit_M

@@ -1,6 +1,7 @@
 """Profiles, summary quantities and conservation checks of a solved Chapter 4/6 problem."""
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from granmodel.models.anisotropic_free_surface import khat_matrix
@@ -19,6 +20,7 @@ class AnisotropicOutputs:
         self.cos_phi, self.sin_phi = np.cos(inclination_rad), np.sin(inclination_rad)
         self._interp = compiled.interpolant(X)
         self._maps = {}
+        self._lp = np.asarray(model.local_parameters(ca.DM(p))).ravel()
         self._ends = compiled.unpack(X)["end_algebraic"][:, 0]
         self.zeta_top = float(compiled.mesh[-1])
         self._cumulative_z = np.concatenate([[0.0], np.cumsum(self._segment_z(compiled.mesh[:-1], compiled.mesh[1:]))])
@@ -30,18 +32,24 @@ class AnisotropicOutputs:
         if len(zeta) not in self._maps:
             self._maps[len(zeta)] = self.model._local.map(len(zeta))
         out = self._maps[len(zeta)](zeta[None, :], np.asarray(y, float).T, np.asarray(lam)[None, :],
-                                                self.p)
+                                                self._lp)
         du, g, rate, p33, h = (np.asarray(o) for o in out)
         return du.T, g.T, rate.T, p33.ravel(), h.ravel()
 
-    def _refined_logit(self, zeta, y, lam, steps=3):
+    def _log_normal_stress(self, y, lam):
+        n = len(lam)
+        if ("P", n) not in self._maps:
+            self._maps[("P", n)] = self.model.normal_stress.map(n)
+        with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
+            return np.log(np.asarray(self._maps[("P", n)](np.asarray(y, float).T, lam[None, :], self._lp)).ravel())
+
+    def _refined_logit(self, zeta, y, lam, steps=2):
         """Newton (secant step 1e-7) on log P_33 = log(m_t cos Φ e^{−ζ}) from the interpolated λ."""
         target = np.log(self.m_t * self.cos_phi) - zeta
-        with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
-            for _ in range(steps):
-                r = np.log(self._local(zeta, y, lam)[3]) - target
-                r2 = np.log(self._local(zeta, y, lam + 1e-7)[3]) - target
-                lam = lam - r * 1e-7 / (r2 - r)
+        for _ in range(steps):
+            r = self._log_normal_stress(y, lam) - target
+            r2 = self._log_normal_stress(y, lam + 1e-7) - target
+            lam = lam - r * 1e-7 / (r2 - r)
         return lam
 
     def state(self, zeta):
@@ -83,8 +91,7 @@ class AnisotropicOutputs:
     # --- heights -------------------------------------------------------------------------
     def _h(self, zeta):
         """dz/dζ = m_t e^{−ζ}/ν."""
-        y, lam = self.state(zeta)
-        return self._local(zeta, y, lam)[4]
+        return self.m_t * np.exp(-np.asarray(zeta)) / self.model.packing(self.state(zeta)[1])[0]
 
     def _segment_z(self, a, b):
         g, wgl = _GL

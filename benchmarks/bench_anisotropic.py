@@ -1,0 +1,77 @@
+"""Benchmark of the Chapter 4/6 (anisotropic) solver: cold build, warm re-solve, 50-point θ sweep.
+
+Run:  python benchmarks/bench_anisotropic.py   (writes benchmarks/results_anisotropic.json)
+Driven case of Figs 6.36–6.40 (θ = 54.74°, ξ_nt = 0), square array, default mesh.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from bench_isotropic import CONFIG, timed
+
+from granmodel import anisotropic_simulation
+from granmodel.parameters.problem import Problem
+from granmodel.simulation import Simulation
+from granmodel.solvers.newton import solve_newton
+from granmodel.sweep import sweep
+
+
+def main() -> dict:
+    problem = Problem.model_validate({**CONFIG, "closure": "anisotropic"})
+    opts = problem.solver
+    anisotropic_simulation._compiled.cache_clear()
+    build_s, sim = timed(lambda: Simulation(problem))
+    cold_s, sol = timed(lambda: sim.solve())
+    tol, it = opts.tolerance, opts.max_iterations
+
+    p_new = Simulation(problem.replace("vibration.theta_deg", 55.74)).p
+    solve_newton(sim.compiled, sol.state, p_new, tol, it)  # first call outside the timing (allocations)
+    warm_s, res = timed(lambda: solve_newton(sim.compiled, sol.state, p_new, tol, it), repeat=20)
+
+    thetas = np.linspace(1.0, 89.0, 50)
+    params = [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas]
+
+    def raw_sweep():
+        start = solve_newton(sim.compiled, sol.state, params[25], tol, it).x
+        for order in (params[25:], params[24::-1]):  # outward from the middle, chaining warm starts
+            x = start
+            for p in order:
+                r = solve_newton(sim.compiled, x, p, tol, it)
+                if not r.converged:
+                    return np.inf
+                x = r.x
+        return r.residual
+
+    sweep_raw_s, worst = timed(raw_sweep, repeat=3)
+    api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
+    return {
+        "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
+                f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
+                f"{sim.n_nodes} boundary quadrature nodes",
+        "cold_build_s": build_s,
+        "cold_build_casadi_s": sim.compiled.build_time,
+        "cold_solve_s": cold_s,
+        "cold_solve_method": sol.solver.method,
+        "cold_solve_residual": sol.solver.residual,
+        "cold_solve_error_estimate": sol.solver.error_estimate,
+        "warm_resolve_s": warm_s,
+        "warm_resolve_method": res.method,
+        "warm_resolve_iterations": res.iterations,
+        "warm_resolve_residual": res.residual,
+        "sweep50_newton_only_s": sweep_raw_s,
+        "sweep50_last_residual": worst,
+        "sweep50_full_api_s": api_s,
+        "sweep50_full_api_failures": len(api.failures),
+        "notes": "cold solve includes the isotropic initial guess and the half-mesh error estimate (a second "
+                 "build); the full-API sweep adds per point validation, summaries (heights, density peak, top "
+                 "at ν = 1e-6, mass flow) and the error estimate",
+    }
+
+
+if __name__ == "__main__":
+    rep = main()
+    for k, v in rep.items():
+        print(f"{k:32s} {v}")
+    Path(__file__).with_name("results_anisotropic.json").write_text(json.dumps(rep, indent=1))
