@@ -128,13 +128,18 @@ def _profile_figures(out: Path, only) -> list:
 def make(out: Path, only=None, progress: bool = True) -> list:
     """Write PNG + JSON per figure into ``out``; return the list of failed points."""
     out.mkdir(parents=True, exist_ok=True)
-    failures = _profile_figures(out, only)
-    for fig in SWEEP_FIGURES:
+    return _profile_figures(out, only) + sweep_figures(out, SWEEP_FIGURES, _config, only, progress)
+
+
+def sweep_figures(out: Path, figures, config, only=None, progress: bool = True) -> list:
+    """Draw each :class:`SweepFigure` (series of sweeps of ``config(overrides)``); return failed points."""
+    failures = []
+    for fig in figures:
         if only is not None and fig.number not in only:
             continue
         curves, data, styles, colors = {}, {}, {}, {}
         for index, (label, overrides) in enumerate(fig.series.items()):
-            result = sweep(_config({**fig.common, **overrides}), fig.path, fig.values, progress=progress)
+            result = sweep(config({**fig.common, **overrides}), fig.path, fig.values, progress=progress)
             table = result.table()
             failures += [f"{fig.number} {label} {fig.path}={v:g}" for v in result.failures]
             ok = table["converged"].astype(bool)
