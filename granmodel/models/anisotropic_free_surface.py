@@ -98,7 +98,7 @@ class AnisotropicFreeSurface:
         and (y, λ, ·) ↦ P_33."""
         zeta, lam = ca.SX.sym("zeta"), ca.SX.sym("lam")
         y, p = ca.SX.sym("y", self.n_states), ca.SX.sym("local_p", 4)
-        m_t, e, cos_phi, sin_phi = p[0], p[1], p[2], p[3]
+        m_t, e, sin_phi = p[0], p[1], p[3]  # p[2] = cos Φ enters only through P_nn
         eps = ca.exp(-zeta)
         w = ca.exp(y[0])
         T = w * w
