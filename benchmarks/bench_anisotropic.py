@@ -9,29 +9,18 @@ import json
 from pathlib import Path
 
 import numpy as np
-from bench_isotropic import CONFIG, timed
+from bench_isotropic import CONFIG, cold_and_warm, timed
 
 from granmodel import anisotropic_simulation
 from granmodel.parameters.problem import Problem
-from granmodel.simulation import Simulation
 from granmodel.solvers.newton import solve_newton
 from granmodel.sweep import sweep
 
 
 def main() -> dict:
     problem = Problem.model_validate({**CONFIG, "closure": "anisotropic"})
-    opts = problem.solver
-    anisotropic_simulation._compiled.cache_clear()
-    build_s, sim = timed(lambda: Simulation(problem))
-    cold_s, sol = timed(lambda: sim.solve())
-    tol, it = opts.tolerance, opts.max_iterations
-
-    p_new = Simulation(problem.replace("vibration.theta_deg", 55.74)).p
-    solve_newton(sim.compiled, sol.state, p_new, tol, it)  # first call outside the timing (allocations)
-    warm_s, res = timed(lambda: solve_newton(sim.compiled, sol.state, p_new, tol, it), repeat=20)
-
-    thetas = np.linspace(1.0, 89.0, 50)
-    params = [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas]
+    tol, it = problem.solver.tolerance, problem.solver.max_iterations
+    build_s, sim, cold_s, sol, warm_s, res, thetas, params = cold_and_warm(problem, anisotropic_simulation._compiled)
 
     def raw_sweep():
         start = solve_newton(sim.compiled, sol.state, params[25], tol, it).x

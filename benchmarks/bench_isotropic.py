@@ -35,21 +35,28 @@ def timed(fn, repeat=1):
     return float(np.median(times)), out
 
 
-def main() -> dict:
-    problem = Problem.model_validate(CONFIG)
+def cold_and_warm(problem: Problem, compiled_cache):
+    """Timed cold build and solve, then a warm re-solve at θ + 1° (Newton from the previous solution;
+    parameters are CasADi inputs), and the packed parameters of a 50-point θ sweep."""
     opts = problem.solver
-    simulation._compiled.cache_clear()
+    compiled_cache.cache_clear()
     build_s, sim = timed(lambda: Simulation(problem))
     cold_s, sol = timed(lambda: sim.solve())
     tol, it = opts.tolerance, opts.max_iterations
-
-    # warm re-solve: new θ, Newton from the previous solution (parameters are CasADi inputs)
     p_new = Simulation(problem.replace("vibration.theta_deg", 55.74)).p
+    solve_newton(sim.compiled, sol.state, p_new, tol, it)  # first call outside the timing (allocations)
     warm_s, res = timed(lambda: solve_newton(sim.compiled, sol.state, p_new, tol, it), repeat=20)
-
-    # 50-point θ sweep on the compiled problem: pack parameters, Newton, chain warm starts
     thetas = np.linspace(1.0, 89.0, 50)
     params = [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas]
+    return build_s, sim, cold_s, sol, warm_s, res, thetas, params
+
+
+def main() -> dict:
+    problem = Problem.model_validate(CONFIG)
+    tol, it = problem.solver.tolerance, problem.solver.max_iterations
+    build_s, sim, cold_s, sol, warm_s, res, thetas, params = cold_and_warm(problem, simulation._compiled)
+
+    # 50-point θ sweep on the compiled problem: Newton, chaining warm starts
 
     def raw_sweep():
         x, worst = sol.state, 0.0

@@ -17,12 +17,15 @@ import numpy as np
 
 from granmodel import registry
 from granmodel.closures.base import ClosureSpec
-from granmodel.models.anisotropic_free_surface import AnisotropicFreeSurface, AnisotropicLayout
+from granmodel.models.anisotropic_free_surface import (
+    AnisotropicFreeSurface,
+    AnisotropicLayout,
+)
 from granmodel.models.anisotropic_outputs import TOP_VOLUME_FRACTION, AnisotropicOutputs
+from granmodel.simulation import Simulation
 from granmodel.solvers.collocation import CollocationProblem
 from granmodel.solvers.newton import solve_newton
 from granmodel.solvers.solution import Solution
-from granmodel.simulation import Simulation
 
 SUMMARY_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
                 "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
@@ -71,14 +74,8 @@ class AnisotropicSimulation(Simulation):
         self.p = ca.DM(self.model.layout.pack(
             problem.bed.mass_holdup, problem.particles.restitution, self.boundary.restitution, self.beta, self.rule,
             self.projector, self.inclination, self.boundary.contact_distance()))
-        self._isotropic = None
 
     # --- initial guess ---------------------------------------------------------------------
-    def _with_mass(self, m_t: float) -> ca.DM:
-        p = ca.DM(self.p)
-        p[0] = m_t
-        return p
-
     def isotropic_counterpart(self, m_t: float | None = None) -> Solution:
         """The Chapter 5 solution of the same inputs (isotropic closure, same radial distribution)."""
         spec = self.problem.closure
@@ -107,7 +104,7 @@ class AnisotropicSimulation(Simulation):
             y[:, 0], y[:, 6], y[:, 7] = np.log(w), u[0], u[1]
             with np.errstate(over="ignore"):
                 y[:, 8] = np.where(zeta > z_plateau, f_c, q / (w * np.exp(-2.0 * zeta)))
-            lam = iso._outputs.model.logit_from_pressure(m_t * np.cos(self.inclination) * np.exp(-zeta), w**2,
+            lam = out.model.logit_from_pressure(m_t * np.cos(self.inclination) * np.exp(-zeta), w**2,
                                                           self.problem.particles.restitution)
             return y, lam
 
@@ -136,11 +133,13 @@ class AnisotropicSimulation(Simulation):
         return AnisotropicOutputs(model, compiled, X, self.p, self.problem.particles.restitution,
                                   self.problem.bed.mass_holdup, self.inclination)
 
-    def _compact_summary(self, summary: dict) -> dict:
+    def _compact_fields(self, summary: dict, profiles: dict) -> None:
         summary.update({k: 0.0 for k in SUMMARY_KEYS[6:] + VELOCITY_KEYS})
-        return summary
+        z = profiles["z"]
+        for key in ("khat11", "khat22", "khat33", "k12", "k13", "k23", "dT_dz", "T_n", "T_t", "T_tau"):
+            profiles[key] = np.zeros_like(z)
 
-    def _boundary_residuals(self, X, r) -> dict:
+    def _boundary_residuals(self, out, X, r) -> dict:
         nb = 2  # tangential momentum rows, then the six flux rows (3.2)
         top = np.abs(r[-6:])
         return {"momentum_base": float(np.max(np.abs(r[1:1 + nb]))),

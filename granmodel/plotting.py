@@ -43,6 +43,26 @@ def plot_profiles(solutions, labels, path=None, title: str = ""):
     return fig
 
 
+def plot_profile_panels(solutions, labels, keys, path=None, title: str = ""):
+    """One panel per profile key against z (temperatures T_n, T_t, T_τ drawn as square roots, Figs 6.6–6.8)."""
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.6), sharey=True)
+    for ax, key in zip(np.atleast_1d(axes), keys):
+        root = key.startswith("T_") and key != "T_sqrt"
+        for sol, label in zip(solutions, labels):
+            prof = sol.profiles
+            ax.plot(np.sqrt(prof[key]) if root else prof[key], prof["z"], label=label)
+        ax.set_xlabel(key + ("^1/2" if root else ""))
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("z")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    if path:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
 def plot_sweep(x, curves: dict, xlabel: str, ylabel: str, path=None, title: str = "", styles: dict | None = None,
                colors: dict | None = None):
     """Curves y(x); ``curves`` maps label → y array (NaN where a point failed)."""

@@ -116,20 +116,19 @@ class Simulation:
             "u_t": 0.0, "u_tau": 0.0, "slip": 0.0, "slip_direction_deg": 0.0, "q_base": 0.0,
             "converged": True, "state": "compact",
         }
-        summary = self._compact_summary(summary)
+
         profiles = {"z": z, "m": nu_m * z, "nu": np.full_like(z, nu_m), "T": np.zeros_like(z),
                     "T_sqrt": np.zeros_like(z), "q": np.zeros_like(z),
                     "u_t": np.zeros_like(z), "u_tau": np.zeros_like(z)}
         report = SolverReport(True, 0, 0.0, 0, 0, 0, "compact-bed", time.perf_counter() - t0,
                               message=reason, error_estimate=0.0)
         identities = {"base_normal_stress": 0.0, "mass_integral": 0.0, "energy_balance": 0.0}
-        for key in ("khat11", "khat22", "khat33", "k12", "k13", "k23", "dT_dz", "T_n", "T_t", "T_tau"):
-            profiles[key] = np.zeros_like(z)
+        self._compact_fields(summary, profiles)
         return Solution(self.problem, summary, report, ["compact_unthermalized", reason],
                         profiles=profiles, identities=identities)
 
-    def _compact_summary(self, summary: dict) -> dict:
-        return summary
+    def _compact_fields(self, summary: dict, profiles: dict) -> None:
+        """Model-specific keys of a compact (unthermalised) bed; the isotropic model has none."""
 
     # --- initial guess ---------------------------------------------------------------------
     def _dissipation_profile(self, x, w, m_t):
@@ -273,7 +272,7 @@ class Simulation:
             mesh_points=self.compiled.n_intervals * self.compiled.degree + self.compiled.n_intervals + 1,
             mesh_intervals=self.compiled.n_intervals, degree=self.compiled.degree, method=result.method,
             wall_time_s=0.0, message=result.message,
-            boundary_residuals=self._boundary_residuals(X, r),
+            boundary_residuals=self._boundary_residuals(out, X, r),
         )
         if self.tangential_rank < 2:
             flags.append("slip_partly_indeterminate: the wall transmits no tangential momentum along "
@@ -287,8 +286,7 @@ class Simulation:
             flags.append(f"not converged: {result.message}")
         return Solution(self.problem, summary, report, flags, outputs=out, state=X)
 
-    def _boundary_residuals(self, X, r) -> dict:
-        out = self._outputs(self.compiled, X)
+    def _boundary_residuals(self, out, X, r) -> dict:
         return {
             "energy_base": abs(float(r[0])),  # [q(0) − 2(M·v + F_ii − D_ii)]/w(0), (3.3)
             "flux_top": abs(float(self.model.from_states(self.compiled.unpack(X)["nodes"][-1])[1])),  # (5.20)

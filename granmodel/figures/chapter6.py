@@ -11,16 +11,13 @@ import copy
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from granmodel.closures.velocity_distribution import marginal_distribution  # noqa: E402
-from granmodel.figures.chapter5 import BASE, SweepFigure, sweep_figures  # noqa: E402
-from granmodel.parameters.problem import Problem  # noqa: E402
-from granmodel.simulation import solve  # noqa: E402
+from granmodel.closures.velocity_distribution import marginal_distribution
+from granmodel.figures.chapter5 import BASE, SweepFigure, sweep_figures
+from granmodel.parameters.problem import Problem
+from granmodel.plotting import plot_profile_panels, plt
+from granmodel.simulation import solve
 
 DRIVEN = {"vibration.phase_nt_deg": 0.0}
 THETAS = {f"θ = {t:g}°": {"vibration.theta_deg": t} for t in (0.0, 35.26, 54.74, 90.0)}
@@ -70,20 +67,8 @@ def _profiles(out: Path, only) -> list:
         if only is not None and not set(numbers) & set(only):
             continue
         sols = {label: solve(_config({**common, **o})) for label, o in cases.items()}
-        fig, axes = plt.subplots(1, len(keys), figsize=(3.2 * len(keys), 3.6), sharey=True)
-        for ax, key in zip(axes, keys):
-            for label, sol in sols.items():
-                pr = sol.profiles
-                vals = np.sqrt(pr[key]) if key.startswith("T_") and key != "T_sqrt" else pr[key]
-                ax.plot(vals, pr["z"], label=label)
-            ax.set_xlabel(key + ("^1/2" if key.startswith("T_") and key != "T_sqrt" else ""))
-        axes[0].set_ylabel("z")
-        axes[0].legend(fontsize=7)
         stem = "fig" + "_".join(n.replace(".", "_") for n in numbers)
-        fig.suptitle("Figs " + ", ".join(numbers), fontsize=9)
-        fig.tight_layout()
-        fig.savefig(out / f"{stem}.png", dpi=120)
-        plt.close(fig)
+        plot_profile_panels(list(sols.values()), list(sols), keys, out / f"{stem}.png", "Figs " + ", ".join(numbers))
         (out / f"{stem}.json").write_text(json.dumps({k: s.summary for k, s in sols.items()}, indent=1))
         failures += [f"{'/'.join(numbers)} {k}" for k, s in sols.items() if not s.converged]
     return failures

@@ -35,11 +35,12 @@ import numpy as np
 
 from granmodel.boundaries import transfer
 from granmodel.closures.base import SecondMomentClosure
+from granmodel.closures.tensor import as_sx
 from granmodel.models import anisotropic_components as comp
-from granmodel.models.isotropic_free_surface import ParameterLayout
-
-FLUXES = ("ii", "22", "33", "12", "23", "13")  # q_ii, q̂_22, q̂_33, q_12, q_23, q_13
-STATES = ("lnw", "a22", "a33", "a12", "a23", "a13", "u_t", "u_tau") + tuple(f"f{c}" for c in FLUXES)
+from granmodel.models.isotropic_free_surface import (
+    IsotropicFreeSurface,
+    ParameterLayout,
+)
 
 
 def tensor_to_vector(A):
@@ -82,11 +83,7 @@ class AnisotropicFreeSurface:
         self._local, self.normal_stress = self._local_function()
 
     # --- fields -------------------------------------------------------------------------
-    def packing(self, lam):
-        """ν = ν_m/(1 + e^{−λ}) and 1 − ν/ν_m (symbols or arrays)."""
-        exp = ca.exp if isinstance(lam, (ca.SX, ca.MX)) else np.exp
-        with np.errstate(over="ignore"):
-            return self.closure.packing_limit / (1.0 + exp(-lam)), 1.0 / (1.0 + exp(lam))
+    packing = IsotropicFreeSurface.packing  # ν(λ) and 1 − ν/ν_m, the same logit map
 
     def local_parameters(self, p):
         """[m_t, e, cos Φ, sin Φ]: the only parameters the field equations need (the rule enters at the wall)."""
@@ -94,7 +91,7 @@ class AnisotropicFreeSurface:
         return ca.vertcat(p[0], p[1], p[o], p[o + 1])
 
     def _local_function(self):
-        """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), P_nn, h): built once;
+        """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), h): built once;
         and (y, λ, ·) ↦ P_33."""
         zeta, lam = ca.SX.sym("zeta"), ca.SX.sym("lam")
         y, p = ca.SX.sym("y", self.n_states), ca.SX.sym("local_p", 4)
@@ -120,11 +117,11 @@ class AnisotropicFreeSurface:
         rate = ca.substitute(rate, ca.vertcat(dU, grads), ca.vertcat(du, g))
         h = m_t * eps / nu
         p_nn = ca.substitute(c["P_nn"], dU, ca.DM.zeros(2))  # P_33 does not depend on du/dz (D_33 = tr D = 0)
-        return (ca.Function("local", [zeta, y, lam, p], [du, g, rate, c["P_nn"], h]),
+        return (ca.Function("local", [zeta, y, lam, p], [du, g, rate, h]),
                 ca.Function("normal_stress", [y, lam, p], [p_nn]))
 
     def rhs(self, zeta, y, lam, p):
-        du, g, rate, _, h = self._local(zeta, y, lam, self.local_parameters(p))
+        du, g, rate, h = self._local(zeta, y, lam, self.local_parameters(p))
         w = ca.exp(y[0])
         T = w * w
         eps = ca.exp(-zeta)
@@ -143,20 +140,18 @@ class AnisotropicFreeSurface:
     # --- boundary -----------------------------------------------------------------------
     def base_rates(self, y0, lam0, p):
         """Wall rates M, F, D at ζ = 0 with νχ from (4.30), and the required fluxes (3.2)."""
-        m_t, e, e_w, beta, rule, proj, cos_phi, sin_phi, sigma_bar = self.layout.unpack(p)
+        m_t, _, e_w, beta, rule, proj, cos_phi, sin_phi, sigma_bar = self.layout.unpack(p)
         w0 = ca.exp(y0[0])
         T0 = w0 * w0
-        Khat = tensor_sx(khat_matrix(*[T0 * y0[k] for k in range(1, 6)]))
-        u = ca.vertcat(y0[6], y0[7], 0.0)
+        Khat = as_sx(khat_matrix(*[T0 * y0[k] for k in range(1, 6)]))
+        v = -ca.vertcat(y0[6], y0[7], 0.0)  # slip U − u(0)
         du = ca.vertcat(self._local(0.0, y0, lam0, self.local_parameters(p))[0], 0.0)
-        unit_M = transfer.momentum_rate(rule, 1.0, T0, beta, Khat, -u, du, sigma_bar, e_w)
+        unit_M = transfer.momentum_rate(rule, 1.0, T0, beta, Khat, v, du, sigma_bar, e_w)
         nu_chi = m_t * cos_phi / unit_M[2]  # (4.30)
         M = nu_chi * unit_M
-        lowest = self.boundary_cls.transfer_rates(rule, nu_chi, T0, beta, -u, e_w)
-        v = -u
+        lowest = self.boundary_cls.transfer_rates(rule, nu_chi, T0, beta, v, e_w)
         half_q = 0.5 * (ca.mtimes(M, v.T) + ca.mtimes(v, M.T)) + lowest.F - lowest.D  # (3.2)
-        return {"M": M, "F": lowest.F, "D": lowest.D, "nu_chi": nu_chi, "u": u, "du_dz": du,
-                "q": ca.vertcat(*tensor_to_vector(2.0 * half_q)), "proj": proj,
+        return {"M": M, "q": ca.vertcat(*tensor_to_vector(2.0 * half_q)), "proj": proj,
                 "S": ca.vertcat(-sin_phi * m_t, 0.0)}
 
     def boundary_residual(self, y0, y1, p, lam0, lam1):
@@ -168,8 +163,3 @@ class AnisotropicFreeSurface:
         flux = y0[8:14] - b["q"] / ca.exp(y0[0])
         top = self.rhs(self.zeta_top, y1, lam1, p)[8:14]
         return ca.vertcat(slip, flux), top
-
-
-def tensor_sx(A) -> ca.SX:
-    """3×3 SX from a numpy object array of SX scalars."""
-    return ca.vertcat(*[ca.horzcat(*[ca.SX(a) for a in row]) for row in A])

@@ -27,14 +27,14 @@ class AnisotropicOutputs:
 
     # --- local fields -----------------------------------------------------------------------
     def _local(self, zeta, y, lam):
-        """du/dz (n, 2), gradients (n, 6), dq/dz (n, 6), P_33 (n,), h (n,) at many points at once."""
+        """du/dz (n, 2), gradients (n, 6), dq/dz (n, 6), h (n,) at many points at once."""
         zeta = np.atleast_1d(np.asarray(zeta, float))
         if len(zeta) not in self._maps:
             self._maps[len(zeta)] = self.model._local.map(len(zeta))
         out = self._maps[len(zeta)](zeta[None, :], np.asarray(y, float).T, np.asarray(lam)[None, :],
                                                 self._lp)
-        du, g, rate, p33, h = (np.asarray(o) for o in out)
-        return du.T, g.T, rate.T, p33.ravel(), h.ravel()
+        du, g, rate, h = (np.asarray(o) for o in out)
+        return du.T, g.T, rate.T, h.ravel()
 
     def _log_normal_stress(self, y, lam):
         n = len(lam)
@@ -72,7 +72,7 @@ class AnisotropicOutputs:
         w = np.exp(y[:, 0])
         T = w**2
         k = {name: T * y[:, i] for i, name in enumerate(("khat22", "khat33", "k12", "k23", "k13"), start=1)}
-        du, g, _, _, _ = self._local(zeta, y, lam)
+        du, g, _, _ = self._local(zeta, y, lam)
         q = (w * np.exp(-2.0 * zeta))[:, None] * y[:, 8:14]
         out = {"nu": nu, "free": free, "w": w, "T": T, "u_t": y[:, 6], "u_tau": y[:, 7],
                "du_t_dz": du[:, 0], "du_tau_dz": du[:, 1], "dT_dz": 2.0 * w * g[:, 0], "q": q[:, 0],
@@ -197,7 +197,7 @@ class AnisotropicOutputs:
         nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
         weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
         y, lam = self.state(nodes)
-        _, _, rates, _, h = self._local(nodes, y, lam)
+        _, _, rates, h = self._local(nodes, y, lam)
         loss = -float((weights * h) @ rates[:, 0])
         shear = 0.0
         fz = self.fields(nodes[::5])

@@ -102,7 +102,6 @@ class CollocationProblem:
             raise RuntimeError(f"{R.shape[0]} equations for {self.n_unknowns} unknowns")
         self.residual = ca.Function("residual", [X, p], [R])
         J = ca.jacobian(R, X)
-        self.residual_jacobian = ca.Function("residual_jacobian", [X, p], [R, J])
         self._jacobian_values = ca.Function("jacobian_values", [X, p], [R, ca.vertcat(*J.nonzeros())])
         sparsity = J.sparsity()
         self._csc_structure = (np.array(sparsity.row()), np.array(sparsity.colind()), J.shape)

@@ -56,7 +56,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float =
     """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``."""
     x = np.asarray(x0, float).copy()
     r = _residual(problem, x, p)
-    res, lu, factorisations = _norm(r), None, 0
+    res, lu, fresh, factorisations = _norm(r), None, False, 0
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)")
@@ -68,15 +68,16 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float =
                 lu = spla.splu(J, permc_spec="NATURAL")
             except RuntimeError:
                 break
-            factorisations += 1
+            fresh, factorisations = True, factorisations + 1
         trial = x + lu.solve(-r)
         r_trial = _residual(problem, trial, p)
         res_trial = _norm(r_trial)
         if not res_trial < res:
-            if factorisations and lu is not None and it > 1 and res_trial >= res:
-                lu = None  # stale factors: refactor at the current point
-                continue
-            break
+            if fresh:
+                break  # even a Newton step at this point does not descend: leave it to damped Newton
+            lu = None  # stale factors: refactor at the current point
+            continue
+        fresh = False
         if res_trial > contraction * res:
             lu = None
         x, r, res = trial, r_trial, res_trial
