@@ -92,7 +92,8 @@ class AnisotropicFreeSurface:
 
     def _local_function(self):
         """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), h): built once;
-        and (y, λ, ·) ↦ P_33."""
+        and (y, λ, ·) ↦ P_33 (4.6).  du/dz solves S = P_31, P_32 (4.2), (4.4); the gradients solve q = Q_3··
+        (4.19)–(4.24); dq/dz is the steady balance (2.18) = (4.7)–(4.12)."""
         zeta, lam = ca.SX.sym("zeta"), ca.SX.sym("lam")
         y, p = ca.SX.sym("y", self.n_states), ca.SX.sym("local_p", 4)
         m_t, e, sin_phi = p[0], p[1], p[3]  # p[2] = cos Φ enters only through P_nn
@@ -121,6 +122,8 @@ class AnisotropicFreeSurface:
                 ca.Function("normal_stress", [y, lam, p], [p_nn]))
 
     def rhs(self, zeta, y, lam, p):
+        """d y/dζ = h d y/dz: dw/dz and dK̂/dz from (4.19)–(4.24), du/dz from (4.2), (4.4), dq/dz from
+        (4.7)–(4.12) (via (2.18)), with the scalings a = K̂/T and f = q/(w(1 − x)²)."""
         du, g, rate, h = self._local(zeta, y, lam, self.local_parameters(p))
         w = ca.exp(y[0])
         T = w * w
