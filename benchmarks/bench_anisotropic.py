@@ -20,7 +20,7 @@ from granmodel.sweep import sweep
 def main() -> dict:
     problem = Problem.model_validate({**CONFIG, "closure": "anisotropic"})
     tol, it = problem.solver.tolerance, problem.solver.max_iterations
-    build_s, sim, cold_s, sol, warm_s, res, thetas, params = cold_and_warm(problem, anisotropic_simulation._compiled)
+    build_s, sim, cold_s, sol, (warm_s, fresh_s), res, thetas, params = cold_and_warm(problem, anisotropic_simulation._compiled)
 
     def raw_sweep():
         start = solve_newton(sim.compiled, sol.state, params[25], tol, it).x
@@ -34,7 +34,8 @@ def main() -> dict:
         return r.residual
 
     sweep_raw_s, worst = timed(raw_sweep, repeat=3)
-    api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
+    first_s, _ = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
+    api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False), repeat=3)
     return {
         "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
                 f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
@@ -46,16 +47,22 @@ def main() -> dict:
         "cold_solve_residual": sol.solver.residual,
         "cold_solve_error_estimate": sol.solver.error_estimate,
         "warm_resolve_s": warm_s,
+        "warm_resolve_fresh_factors_s": fresh_s,
         "warm_resolve_method": res.method,
         "warm_resolve_iterations": res.iterations,
         "warm_resolve_residual": res.residual,
         "sweep50_newton_only_s": sweep_raw_s,
         "sweep50_last_residual": worst,
+        "sweep50_full_api_first_s": first_s,
         "sweep50_full_api_s": api_s,
+        "sweep50_full_api_meshes": sorted({s.solver.mesh_intervals for s in api.solutions}),
         "sweep50_full_api_failures": len(api.failures),
-        "notes": "cold solve includes the isotropic initial guess and the half-mesh error estimate (a second "
-                 "build); the full-API sweep adds per point validation, summaries (heights, density peak, top "
-                 "at ν = 1e-6, mass flow) and the error estimate",
+        "notes": "warm re-solve: chord Newton from the previous solution, starting from the previous point's "
+                 "LU factors as a sweep does (fresh_factors: factoring first); cold solve includes the "
+                 "isotropic initial guess and the half-mesh error estimate (a second build); the full-API "
+                 "sweep adds per point validation, summaries (heights, density peak, top at ν = 1e-6, "
+                 "mass flow), the error estimate and mesh refinement where it exceeds the target (first: "
+                 "includes building the refined-mesh problems; later runs reuse them)",
     }
 
 

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse.linalg import splu
 
 from granmodel import simulation
 from granmodel.parameters.problem import Problem
@@ -37,24 +38,34 @@ def timed(fn, repeat=1):
 
 def cold_and_warm(problem: Problem, compiled_cache):
     """Timed cold build and solve, then a warm re-solve at θ + 1° (Newton from the previous solution;
-    parameters are CasADi inputs), and the packed parameters of a 50-point θ sweep."""
+    parameters are CasADi inputs; chord Newton with the previous point's factors, and with none),
+    and the packed parameters of a 50-point θ sweep."""
     opts = problem.solver
     compiled_cache.cache_clear()
     build_s, sim = timed(lambda: Simulation(problem))
     cold_s, sol = timed(lambda: sim.solve())
     tol, it = opts.tolerance, opts.max_iterations
     p_new = Simulation(problem.replace("vibration.theta_deg", 55.74)).p
-    solve_newton(sim.compiled, sol.state, p_new, tol, it)  # first call outside the timing (allocations)
-    warm_s, res = timed(lambda: solve_newton(sim.compiled, sol.state, p_new, tol, it), repeat=20)
+    previous = None  # chord Newton (anisotropic) starts from the factors of the previous point, as in a sweep
+    if getattr(sim.compiled, "fast_method", "") == "chord":
+        previous = splu(sim.compiled.residual_and_jacobian(sol.state, sim.p)[1], permc_spec="NATURAL")
+
+    def warm(factors):
+        sim.compiled.chord_factors = factors
+        return solve_newton(sim.compiled, sol.state, p_new, tol, it)
+
+    warm(previous)  # first call outside the timing (allocations)
+    warm_s, res = timed(lambda: warm(previous), repeat=20)
+    cold_factors_s, _ = timed(lambda: warm(None), repeat=20)
     thetas = np.linspace(1.0, 89.0, 50)
     params = [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas]
-    return build_s, sim, cold_s, sol, warm_s, res, thetas, params
+    return build_s, sim, cold_s, sol, (warm_s, cold_factors_s), res, thetas, params
 
 
 def main() -> dict:
     problem = Problem.model_validate(CONFIG)
     tol, it = problem.solver.tolerance, problem.solver.max_iterations
-    build_s, sim, cold_s, sol, warm_s, res, thetas, params = cold_and_warm(problem, simulation._compiled)
+    build_s, sim, cold_s, sol, (warm_s, fresh_s), res, thetas, params = cold_and_warm(problem, simulation._compiled)
 
     # 50-point θ sweep on the compiled problem: Newton, chaining warm starts
 

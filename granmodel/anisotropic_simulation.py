@@ -30,6 +30,8 @@ from granmodel.solvers.solution import Solution
 SUMMARY_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
                 "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
 VELOCITY_KEYS = ("u_t_base", "u_t_top", "u_tau_base", "u_tau_top", "mass_flow_t", "mass_flow_tau")
+VELOCITY_FLOOR = 1e-6  # velocities below 1e-6 T^½(0) count as zero in the error estimate: a motionless
+# bed's ∫νu dz is round-off (~1e-15), whose mesh-to-mesh change must not read as discretisation error
 
 
 def zeta_mesh(n_intervals: int, grading: float, zeta_top: float) -> np.ndarray:
@@ -152,6 +154,11 @@ class AnisotropicSimulation(Simulation):
         if nu_top > TOP_VOLUME_FRACTION:
             flags.append(f"truncated top is denser (ν = {nu_top:.2e}) than the top definition ν = "
                          f"{TOP_VOLUME_FRACTION:g}: increase solver.truncation_depth")
+        low, zeta = out.least_second_moment()
+        if not low > 0.0:
+            flags.append(f"non_realisable_second_moment: T I + K̂ has eigenvalue {low:.3g} <= 0 at z = "
+                         f"{float(out.height(zeta)[0]):.3g}; the closure, linear in K̂ (Section 2.4), is outside "
+                         "its range here (typically very strong driving)")
         return flags
 
     def _error_estimate(self, X, summary) -> float:
@@ -164,7 +171,7 @@ class AnisotropicSimulation(Simulation):
         if not res.converged:
             return float("inf")
         other = self._outputs(coarse, res.x).summary()
-        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS), 1e-9 * summary["T_sqrt_base"])
+        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS), VELOCITY_FLOOR * summary["T_sqrt_base"])
         errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in SUMMARY_KEYS]
         errs += [abs(summary[k] - other[k]) / scale_u for k in VELOCITY_KEYS]
         return float(max(errs))

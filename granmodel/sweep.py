@@ -32,9 +32,20 @@ class SweepResult:
         return out
 
 
+def _start_mesh(problem: Problem, previous: Solution | None) -> Problem:
+    """Start on the mesh the previous point ended on (halved if its error estimate was far below target)."""
+    opts = problem.solver
+    if previous is None or previous.solver.mesh_intervals <= opts.mesh_intervals:
+        return problem
+    n = previous.solver.mesh_intervals
+    if previous.solver.error_estimate < opts.target_error / 100.0:
+        n //= 2
+    return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
+
+
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
                         depth: int = 0) -> Solution:
-    target = problem.replace(path, value)
+    target = _start_mesh(problem.replace(path, value), previous)
     sol = Simulation(target).solve(warm_start=previous)
     if sol.converged or previous is None or depth >= 4 or not isinstance(value, (int, float)):
         return sol
@@ -48,8 +59,10 @@ def _solve_with_halving(problem: Problem, path: str, value, previous: Solution |
 def sweep(problem: Problem, path: str, values, progress: bool = True) -> SweepResult:
     """Solve ``problem`` with the dotted field ``path`` set to each of ``values`` in turn.
 
-    One compiled CasADi problem serves the whole sweep; each point starts from the
-    previous converged solution, and a failed step is retried through midpoints.
+    One compiled CasADi problem per mesh serves the whole sweep; each point starts from the
+    previous converged solution on the mesh that point ended on (refined meshes carry
+    over; halved when the error estimate had a factor 100 to spare), and a failed step is
+    retried through midpoints.
     """
     values = list(values)
     result = SweepResult(path, values)
@@ -60,3 +73,52 @@ def sweep(problem: Problem, path: str, values, progress: bool = True) -> SweepRe
         if sol.converged and sol.state is not None:
             previous, previous_value = sol, value
     return result
+
+
+@dataclass
+class Optimum:
+    """Maximiser of a summary key over one field; ``converged`` only if every solve it used converged."""
+
+    path: str
+    key: str
+    value: float
+    objective: float
+    converged: bool
+    evaluations: int
+    solution: Solution | None = None
+    message: str = ""
+
+
+def maximise(problem: Problem, path: str, key: str, low: float, high: float, grid: int = 10,
+             xtol: float = 0.05) -> Optimum:
+    """Maximise ``summary[key]`` over ``path`` ∈ [low, high] (e.g. the θ of largest mass flow, Fig 6.38).
+
+    A warm-started sweep on ``grid`` points brackets the maximum; bounded Brent
+    (scipy ``minimize_scalar``) refines it to ``xtol``, each solve warm-started from the
+    nearest converged solution.  A failed solve anywhere makes the result unconverged.
+    """
+    from scipy.optimize import minimize_scalar
+
+    values = list(np.linspace(low, high, grid))
+    coarse = sweep(problem, path, values, progress=False)
+    if coarse.failures:
+        return Optimum(path, key, np.nan, np.nan, False, grid, message=f"failed at {path} = {coarse.failures}")
+    objective = np.array([s.summary[key] for s in coarse.solutions])
+    if np.ptp(objective) <= 1e-9 * (1.0 + np.max(np.abs(objective))):  # summaries are O(1) (units σ, g)
+        return Optimum(path, key, np.nan, float(objective[0]), True, grid,
+                       message=f"{key} is constant on the grid: no maximiser")
+    best = int(np.argmax(objective))
+    solved = dict(zip(values, coarse.solutions))
+
+    def negative(v):
+        nearest = solved[min(solved, key=lambda u: abs(u - v))]
+        sol = Simulation(problem.replace(path, float(v))).solve(warm_start=nearest)
+        solved[float(v)] = sol
+        return -sol.summary[key] if sol.converged else np.inf
+
+    lo, hi = values[max(best - 1, 0)], values[min(best + 1, grid - 1)]
+    res = minimize_scalar(negative, bounds=(lo, hi), method="bounded", options={"xatol": xtol})
+    sol = solved[float(res.x)]
+    failed = [v for v, s in solved.items() if not s.converged]
+    return Optimum(path, key, float(res.x), -float(res.fun), not failed and sol.converged, len(solved), sol,
+                   f"failed at {path} = {failed}" if failed else "")

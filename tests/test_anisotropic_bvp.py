@@ -124,3 +124,11 @@ def test_inclined_bed_is_reported_not_faked():
         assert any("not converged" in f for f in sol.flags)
     else:
         assert sol.identities["shear_stress"] < 1e-10
+
+
+def test_non_realisable_second_moment_is_flagged(driven):
+    """E = 36 drives T_τ(0) = T + k̂22 below zero (the closure is linear in K̂): flagged, not hidden."""
+    strong = Simulation(driven.problem.replace("vibration.energy", 36.0)).solve()
+    assert strong.converged and strong.summary["T_tau_base"] < 0.0
+    assert any(f.startswith("non_realisable_second_moment") for f in strong.flags)
+    assert driven._outputs.least_second_moment()[0] > 0.0

@@ -130,3 +130,10 @@ def test_replace_validates_the_new_value():
         p.replace("vibration.theta_deg", 120.0)
     with pytest.raises(KeyError, match="no field"):
         p.replace("vibration.nonsense", 1.0)
+
+
+def test_replace_ties_comma_separated_paths():
+    p = Problem.model_validate(FIG51).replace("particles.restitution,boundary.restitution", 0.7)
+    assert p.particles.restitution == p.boundary.restitution == 0.7
+    with pytest.raises(KeyError, match="boundary.nonsense"):
+        p.replace("particles.restitution,boundary.nonsense", 0.7)

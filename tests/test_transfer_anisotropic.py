@@ -8,8 +8,8 @@ velocity-gradient term ((3.29) prints +, (4.25) and the Taylor expansion give âˆ
 import numpy as np
 from scipy.special import erfc
 
-from granmodel.boundaries.builtin import SquareArray
 from granmodel.boundaries.base import QuadratureOptions
+from granmodel.boundaries.builtin import SquareArray
 from granmodel.boundaries.transfer import momentum_rate
 
 RULE = SquareArray(SquareArray.Parameters(kind="square", spacing_t=0.22, spacing_alpha=0.22, angle_deg=90.0, restitution=0.9,

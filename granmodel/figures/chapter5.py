@@ -133,20 +133,24 @@ def make(out: Path, only=None, progress: bool = True) -> list:
 
 def sweep_figures(out: Path, figures, config, only=None, progress: bool = True) -> list:
     """Draw each :class:`SweepFigure` (series of sweeps of ``config(overrides)``); return failed points."""
-    failures = []
+    failures, done = [], {}  # figures drawing the same sweep (e.g. 6.15–6.17) share one run
     for fig in figures:
         if only is not None and fig.number not in only:
             continue
         curves, data, styles, colors = {}, {}, {}, {}
         for index, (label, overrides) in enumerate(fig.series.items()):
-            result = sweep(config({**fig.common, **overrides}), fig.path, fig.values, progress=progress)
+            problem = config({**fig.common, **overrides})
+            key = (problem.model_dump_json(), fig.path, tuple(fig.values))
+            if key not in done:
+                done[key] = sweep(problem, fig.path, fig.values, progress=progress)
+            result = done[key]
             table = result.table()
             failures += [f"{fig.number} {label} {fig.path}={v:g}" for v in result.failures]
             ok = table["converged"].astype(bool)
-            for key, style in fig.outputs.items():
-                name = f"{label} {key}" if len(fig.outputs) > 1 else label
+            for j, (key, style) in enumerate(fig.outputs.items()):
+                name = f"{label} {key}".strip() if len(fig.outputs) > 1 else label
                 curves[name] = np.where(ok, table[key], np.nan)
-                styles[name], colors[name] = style, f"C{index}"
+                styles[name], colors[name] = style, f"C{index if len(fig.series) > 1 else j}"
             data[label] = {k: v.tolist() for k, v in table.items()}
         stem = f"fig{fig.number.replace('.', '_')}"
         plot_sweep(np.asarray(fig.values), curves, fig.xlabel, fig.ylabel, out / f"{stem}.png",

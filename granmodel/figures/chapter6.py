@@ -12,52 +12,124 @@ import json
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from granmodel.closures.velocity_distribution import marginal_distribution
 from granmodel.figures.chapter5 import BASE, SweepFigure, sweep_figures
 from granmodel.parameters.problem import Problem
-from granmodel.plotting import plot_profile_panels, plt
+from granmodel.plotting import plot_profile_panels, plot_sweep, plt
 from granmodel.simulation import solve
+from granmodel.sweep import maximise
 
 DRIVEN = {"vibration.phase_nt_deg": 0.0}
-THETAS = {f"θ = {t:g}°": {"vibration.theta_deg": t} for t in (0.0, 35.26, 54.74, 90.0)}
+TAU_DRIVEN = {"vibration.theta_deg": 54.74, "vibration.phi_deg": 90.0, "vibration.phase_ntau_deg": 0.0}
+E_EW = "particles.restitution,boundary.restitution"
 BASE_T = {"T_base": "--", "T_n_base": "-", "T_t_base": "-", "T_tau_base": "-"}
 TOP_T = {"T_top": "--", "T_n_top": "-", "T_t_top": "-", "T_tau_top": "-"}
+DENSITY = {"nu_max": "-", "nu_base": "--"}
+HEIGHTS = {"beta": "-", "beta_d": "--"}
 MOTION = {"u_t_base": "-", "u_t_top": "-", "mass_flow_t": "--"}
+MOTION_TAU = {"u_tau_base": "-", "u_tau_top": "-", "mass_flow_tau": "--"}
 THETA = list(np.linspace(0.0, 90.0, 19))
+PHI = list(np.linspace(0.0, 90.0, 19))
+SPACING = list(np.linspace(-1.0, 0.22, 21))
+ALPHA = list(np.linspace(0.0, 90.0, 19))
+ENERGY = list(np.linspace(0.0, 16.0, 17))  # T_τ(0) peaks near E = 12 (Fig 6.21 text)
+MASS = list(np.linspace(2.5, 20.0, 15))
+RESTITUTION = list(np.linspace(0.6, 0.95, 15))
+SIZE_RATIO = list(np.linspace(0.5, 2.0, 16))
+PHASE = list(np.linspace(0.0, 90.0, 19))
+NORMAL = {"vibration.theta_deg": 0.0}
+TAU_ONLY = {"vibration.theta_deg": 90.0, "vibration.phi_deg": 90.0}
+OBLIQUE = {"vibration.theta_deg": 54.74}
+SMALL_BUMPS = {**DRIVEN, "vibration.theta_deg": 79.48, "boundary.spacing_t": -0.15, "boundary.spacing_alpha": -0.15}
+ONE = {"": {}}
 
 
 def _config(overrides: dict) -> Problem:
     cfg = copy.deepcopy(BASE)
     cfg["closure"] = "anisotropic"
     for path, value in overrides.items():
-        section, key = path.split(".")
-        cfg[section][key] = value
+        for one in path.split(","):
+            section, key = one.split(".")
+            cfg[section][key] = value
     return Problem.model_validate(cfg)
 
 
+def _trio(n: int, swept: str, values, common: dict, label: str, unit: str = "") -> list:
+    """Figs 6.n, 6.n+1, 6.n+2 of one swept field: base temperatures, ν(0) and ν(β_d), β and β_d."""
+    return [SweepFigure(f"6.{n}", f"T (dashed), T_n, T_t, T_τ at z = 0 vs {label}", swept, values, ONE, BASE_T,
+                        label + unit, "temperature", common),
+            SweepFigure(f"6.{n + 1}", f"ν(β_d) (solid), ν(0) (dashed) vs {label}", swept, values, ONE, DENSITY,
+                        label + unit, r"$\nu$", common),
+            SweepFigure(f"6.{n + 2}", f"β (solid), β_d (dashed) vs {label}", swept, values, ONE, HEIGHTS,
+                        label + unit, "height", common)]
+
+
+def _motion(number: str, caption: str, swept: str, values, common: dict, xlabel: str, outputs=MOTION):
+    return SweepFigure(number, caption, swept, values, ONE, outputs, xlabel, "u, mass flow", common)
+
+
 SWEEPS = [
-    SweepFigure("6.9", "T (dashed), T_n, T_t, T_τ at z = 0 vs θ; φ = 0, ξ = 90°", "vibration.theta_deg", THETA,
-                {"": {}}, BASE_T, "θ (deg)", "temperature"),
-    SweepFigure("6.10", "the same at the top (ν = 1e-6)", "vibration.theta_deg", THETA, {"": {}}, TOP_T, "θ (deg)",
-                "temperature"),
-    SweepFigure("6.11", "ν(β_d) (solid), ν(0) (dashed) vs θ", "vibration.theta_deg", THETA, {"": {}},
-                {"nu_max": "-", "nu_base": "--"}, "θ (deg)", r"$\nu$"),
-    SweepFigure("6.12", "β (solid), β_d (dashed) vs θ", "vibration.theta_deg", THETA, {"": {}},
-                {"beta": "-", "beta_d": "--"}, "θ (deg)", "height"),
-    SweepFigure("6.37", "u_t(0), u_t(h) (solid), mass flow (dashed) vs θ; ξnt = 0", "vibration.theta_deg",
-                list(np.linspace(5.0, 85.0, 17)), {"": {}}, MOTION, "θ (deg)", "u, mass flow", DRIVEN),
-    SweepFigure("6.44", "u_t(0), u_t(h), mass flow vs E; θ = 54.74°, ξnt = 0", "vibration.energy",
-                list(np.linspace(0.5, 9.0, 18)), {"": {}}, MOTION, "E", "u, mass flow", DRIVEN),
-    SweepFigure("6.46", "u_t(0), u_t(h), mass flow vs r; θ = 79.48°, α = 90°, Δ = −.15, ξnt = 0", "boundary.size_ratio",
-                list(np.linspace(0.5, 2.0, 16)), {"": {}}, MOTION, "r", "u, mass flow",
-                {**DRIVEN, "vibration.theta_deg": 79.48, "boundary.spacing_t": -0.15, "boundary.spacing_alpha": -0.15}),
+    SweepFigure("6.9", "T (dashed), T_n, T_t, T_τ at z = 0 vs θ", "vibration.theta_deg", THETA, ONE, BASE_T,
+                "θ (deg)", "temperature"),
+    SweepFigure("6.10", "T (dashed), T_n, T_t, T_τ at the top (ν = 1e-6) vs θ", "vibration.theta_deg", THETA, ONE,
+                TOP_T, "θ (deg)", "temperature"),
+    *_trio(10, "vibration.theta_deg", THETA, {}, "θ", " (deg)")[1:],
+    SweepFigure("6.13", "T, T_n, T_t, T_τ at z = 0 vs φ; θ = 90°, Δ_t = Δ_α = .22", "vibration.phi_deg", PHI, ONE,
+                BASE_T, "φ (deg)", "temperature", {"vibration.theta_deg": 90.0}),
+    SweepFigure("6.14", "T, T_n, T_t, T_τ at z = 0 vs φ; θ = 90°, Δ_t = .22, Δ_α = .11", "vibration.phi_deg", PHI,
+                ONE, BASE_T, "φ (deg)", "temperature", {"vibration.theta_deg": 90.0, "boundary.spacing_alpha": 0.11}),
+    *_trio(15, "boundary.spacing_alpha", SPACING, TAU_ONLY, "Δ_α"),
+    *_trio(18, "boundary.angle_deg", ALPHA, TAU_ONLY, "α", " (deg)"),
+    *_trio(21, "vibration.energy", ENERGY, OBLIQUE, "E"),
+    *_trio(27, "bed.mass_holdup", MASS, NORMAL, "m_t"),
+    *_trio(33, E_EW, RESTITUTION, NORMAL, "e = e_w"),
+    _motion("6.37", "u_t(0), u_t(h) (solid), mass flow (dashed) vs θ; ξnt = 0", "vibration.theta_deg",
+            list(np.linspace(5.0, 85.0, 17)), DRIVEN, "θ (deg)"),
+    _motion("6.39", "u_t(0), u_t(h), mass flow vs ξnt; θ = 60°", "vibration.phase_nt_deg", PHASE,
+            {"vibration.theta_deg": 60.0}, "ξnt (deg)"),
+    SweepFigure("6.40", "T, T_n, T_t, T_τ at z = 0 vs ξnt; θ = 60° (JSON: β, β_d, ν(0), ν(β_d))",
+                "vibration.phase_nt_deg", PHASE, ONE, BASE_T, "ξnt (deg)", "temperature",
+                {"vibration.theta_deg": 60.0}),
+    _motion("6.41", "u_τ(0), u_τ(h), mass flow in τ vs Δ_α; θ = 54.74°, φ = 90°, ξnτ = 0", "boundary.spacing_alpha",
+            SPACING, TAU_DRIVEN, "Δ_α", MOTION_TAU),
+    _motion("6.42", "u_τ(0), u_τ(h), mass flow in τ vs α; θ = 54.74°, φ = 90°, ξnτ = 0 (captions of 6.42/6.43 "
+            "swapped: see module note)", "boundary.angle_deg", ALPHA, TAU_DRIVEN, "α (deg)", MOTION_TAU),
+    _motion("6.43", "u_t(0), u_t(h), mass flow in t vs α; same case: no t motion at α = 0, 60°, 90°",
+            "boundary.angle_deg", ALPHA, TAU_DRIVEN, "α (deg)"),
+    _motion("6.44", "u_t(0), u_t(h), mass flow vs E; θ = 54.74°, ξnt = 0", "vibration.energy", ENERGY,
+            {**DRIVEN, **OBLIQUE}, "E"),
+    _motion("6.46", "u_t(0), u_t(h), mass flow vs r; θ = 79.48°, Δ = −.15, ξnt = 0", "boundary.size_ratio",
+            SIZE_RATIO, SMALL_BUMPS, "r"),
+    *_trio(47, "boundary.size_ratio", SIZE_RATIO, SMALL_BUMPS, "r"),
+    _motion("6.51", "u_t(0), u_t(h), mass flow vs e = e_w; θ = 54.74°, ξnt = 0", E_EW, RESTITUTION,
+            {**DRIVEN, **OBLIQUE}, "e = e_w"),
+    _motion("6.52", "u_t(0), u_t(h), mass flow vs e_w; e = .9, θ = 54.74°, ξnt = 0", "boundary.restitution",
+            list(np.linspace(0.6, 1.0, 17)), {**DRIVEN, **OBLIQUE}, "e_w"),
+    _motion("6.54", "u_t(0), u_t(h), mass flow vs m_t; θ = 54.74°, ξnt = 0", "bed.mass_holdup", MASS,
+            {**DRIVEN, **OBLIQUE}, "m_t"),
 ]
 
+
+def _cases(path: str, values, fmt: str) -> dict:
+    return {fmt.format(v): {path: v} for v in values}
+
+
 PROFILES = [  # (numbers, profile keys, cases, common)
-    (("6.5", "6.6", "6.7", "6.8"), ("T_sqrt", "nu", "T_n", "T_t", "T_tau"), THETAS, {}),
-    (("6.36",), ("u_t", "T_sqrt"), {f"θ = {t:g}°": {"vibration.theta_deg": t} for t in (15.0, 30.0, 45.0, 60.0, 75.0)},
+    (("6.5", "6.6", "6.7", "6.8"), ("T_sqrt", "nu", "T_n", "T_t", "T_tau"),
+     _cases("vibration.theta_deg", (0.0, 35.26, 54.74, 90.0), "θ = {:g}°"), {}),
+    (("6.24", "6.25", "6.26"), ("T_sqrt", "nu", "T_n", "T_t"), _cases("bed.mass_holdup", (2.5, 5.0, 10.0, 20.0),
+                                                                      "m_t = {:g}"), NORMAL),
+    (("6.30", "6.31", "6.32"), ("T_sqrt", "nu", "T_n", "T_t"), _cases(E_EW, (0.9, 0.8, 0.7, 0.6), "e = e_w = {:g}"),
+     NORMAL),
+    (("6.36",), ("u_t", "T_sqrt"), _cases("vibration.theta_deg", (15.0, 30.0, 45.0, 60.0, 75.0), "θ = {:g}°"),
      DRIVEN),
+    (("6.45",), ("u_t", "T_sqrt"), _cases("boundary.size_ratio", (0.5, 0.75, 1.0, 1.5, 2.0), "r = {:g}"),
+     SMALL_BUMPS),
+    (("6.50",), ("u_t", "T_sqrt"), _cases(E_EW, (0.6, 0.7, 0.8, 0.9), "e = e_w = {:g}"), {**DRIVEN, **OBLIQUE}),
+    (("6.53",), ("u_t", "T_sqrt"), _cases("bed.mass_holdup", (2.5, 5.0, 10.0, 20.0), "m_t = {:g}"),
+     {**DRIVEN, **OBLIQUE}),
 ]
 
 
@@ -98,6 +170,24 @@ def _distributions(out: Path, only) -> list:
     return []
 
 
+def _optimum_theta(out: Path, only, progress: bool) -> list:
+    """Fig 6.38: the θ of largest mass flow vs Δ_t (φ = 0, ξnt = 0, α = 90°, Δ_α = .22)."""
+    if only is not None and "6.38" not in only:
+        return []
+    spacings = list(np.linspace(-1.0, 0.22, 9))
+    rows = []
+    for d in tqdm(spacings, desc="Fig 6.38 Δ_t", disable=not progress, leave=False):
+        best = maximise(_config({**DRIVEN, "boundary.spacing_t": d}), "vibration.theta_deg", "mass_flow_t", 5.0, 89.0)
+        rows.append({"spacing_t": d, "theta_opt": best.value, "mass_flow_t": best.objective,
+                     "converged": best.converged, "evaluations": best.evaluations, "message": best.message})
+    theta = np.array([r["theta_opt"] if r["converged"] else np.nan for r in rows])
+    plot_sweep(np.array(spacings), {"optimum θ": theta}, "Δ_t", "θ of largest mass flow (deg)", out / "fig6_38.png",
+               "Fig 6.38: optimum θ vs Δ_t; φ = 0, ξnt = 0, α = 90°, Δ_α = .22")
+    (out / "fig6_38.json").write_text(json.dumps(rows, indent=1))
+    return [f"6.38 Δ_t={r['spacing_t']:g}: {r['message']}" for r in rows if not r["converged"]]
+
+
 def make(out: Path, only=None, progress: bool = True) -> list:
     out.mkdir(parents=True, exist_ok=True)
-    return _distributions(out, only) + _profiles(out, only) + sweep_figures(out, SWEEPS, _config, only, progress)
+    return (_distributions(out, only) + _profiles(out, only) + sweep_figures(out, SWEEPS, _config, only, progress)
+            + _optimum_theta(out, only, progress))

@@ -19,7 +19,6 @@ class AnisotropicOutputs:
         self.e, self.m_t = e, m_t
         self.cos_phi, self.sin_phi = np.cos(inclination_rad), np.sin(inclination_rad)
         self._interp = compiled.interpolant(X)
-        self._maps = {}
         self._lp = np.asarray(model.local_parameters(ca.DM(p))).ravel()
         self._ends = compiled.unpack(X)["end_algebraic"][:, 0]
         self.zeta_top = float(compiled.mesh[-1])
@@ -29,27 +28,19 @@ class AnisotropicOutputs:
     def _local(self, zeta, y, lam):
         """du/dz (n, 2), gradients (n, 6), dq/dz (n, 6), h (n,) at many points at once."""
         zeta = np.atleast_1d(np.asarray(zeta, float))
-        if len(zeta) not in self._maps:
-            self._maps[len(zeta)] = self.model._local.map(len(zeta))
-        out = self._maps[len(zeta)](zeta[None, :], np.asarray(y, float).T, np.asarray(lam)[None, :],
-                                                self._lp)
+        out = self.model.mapped("local", len(zeta))(zeta[None, :], np.asarray(y, float).T, np.asarray(lam)[None, :],
+                                                     self._lp)
         du, g, rate, h = (np.asarray(o) for o in out)
         return du.T, g.T, rate.T, h.ravel()
 
-    def _log_normal_stress(self, y, lam):
-        n = len(lam)
-        if ("P", n) not in self._maps:
-            self._maps[("P", n)] = self.model.normal_stress.map(n)
-        with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
-            return np.log(np.asarray(self._maps[("P", n)](np.asarray(y, float).T, lam[None, :], self._lp)).ravel())
-
     def _refined_logit(self, zeta, y, lam, steps=2):
-        """Newton (secant step 1e-7) on log P_33 = log(m_t cos Φ e^{−ζ}) from the interpolated λ."""
+        """Newton on ln P_33(y, λ) = ln(m_t cos Φ) − ζ (4.6) from the interpolated λ."""
         target = np.log(self.m_t * self.cos_phi) - zeta
+        fn = self.model.mapped("log_normal_stress", len(lam))
         for _ in range(steps):
-            r = self._log_normal_stress(y, lam) - target
-            r2 = self._log_normal_stress(y, lam + 1e-7) - target
-            lam = lam - r * 1e-7 / (r2 - r)
+            with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
+                log_p, slope = (np.asarray(o).ravel() for o in fn(np.asarray(y, float).T, lam[None, :], self._lp))
+            lam = lam - (log_p - target) / slope
         return lam
 
     def state(self, zeta):
@@ -116,31 +107,62 @@ class AnisotropicOutputs:
         pts = [np.linspace(mesh[i], mesh[i + 1], per_interval, endpoint=False) for i in range(len(mesh) - 1)]
         return np.concatenate(pts + [[mesh[-1]]])
 
+    def _log_nu(self, zeta):
+        return np.log(self.model.packing(self.state(zeta)[1])[0])
+
+    def _chebyshev(self, a: float, b: float, points: int = 16):
+        """ln ν on [a, b] inside one mesh interval, interpolated at Chebyshev points (one evaluation);
+        the states are polynomials there and λ a smooth function of them, so this is exact to round-off."""
+        c = np.polynomial.chebyshev.Chebyshev
+        s = np.cos(np.pi * (np.arange(points) + 0.5) / points)
+        return c.fit(0.5 * (b - a) * (s + 1.0) + a, self._log_nu(0.5 * (b - a) * (s + 1.0) + a), points - 1,
+                     domain=[a, b])
+
     def top_zeta(self) -> float:
         """ζ where ν = TOP_VOLUME_FRACTION (ζ_top if the truncated top is denser)."""
-        from scipy.optimize import brentq
-
         zs = self._dense_zeta(2)
         nu = self.model.packing(self.state(zs)[1])[0]
         if nu[-1] >= TOP_VOLUME_FRACTION:
             return self.zeta_top
         k = int(np.nonzero(nu < TOP_VOLUME_FRACTION)[0][0])
-        return float(brentq(lambda s: np.log(self.model.packing(self.state(s)[1])[0][0] / TOP_VOLUME_FRACTION),
-                            zs[k - 1], zs[k], xtol=1e-12))
+        fit = self._chebyshev(zs[k - 1], zs[k]) - np.log(TOP_VOLUME_FRACTION)
+        roots = _real_roots_in(fit, zs[k - 1], zs[k])
+        return roots[0] if roots else np.nan  # no root: a non-finite (unconverged) state
+
+    def least_second_moment(self) -> tuple[float, float]:
+        """(min over the bed of the smallest eigenvalue of T I + K̂, the ζ where it occurs).
+
+        The second moment ⟨C C⟩ = T I + K̂ must be positive definite; the closures are linear
+        in K̂ (Section 2.4), so strongly driven beds can leave that range."""
+        zs = self._dense_zeta(4)
+        f = self.fields(zs)
+        M = np.empty((len(zs), 3, 3))
+        M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = f["T_t"], f["T_tau"], f["T_n"]
+        M[:, 0, 1] = M[:, 1, 0] = f["k12"]
+        M[:, 1, 2] = M[:, 2, 1] = f["k23"]
+        M[:, 0, 2] = M[:, 2, 0] = f["k13"]
+        low = np.linalg.eigvalsh(M)[:, 0] if np.all(np.isfinite(M)) else np.full(len(zs), np.nan)
+        k = int(np.nanargmin(low)) if np.any(np.isfinite(low)) else 0
+        return float(low[k]), float(zs[k])
 
     def density_peak(self) -> float:
-        """ζ of the maximum of ν (0 if ν decreases from the base)."""
-        from scipy.optimize import minimize_scalar
-
+        """ζ of the maximum of ν (0 if ν decreases from the base): stationary points of the
+        Chebyshev interpolant of ln ν in the mesh intervals next to the densest sample."""
         zs = self._dense_zeta(8)
         nu = self.model.packing(self.state(zs)[1])[0]
         k = int(np.argmax(nu))
         if k == 0:
             return 0.0
+        mesh = self.compiled.mesh
         lo, hi = zs[max(k - 1, 0)], zs[min(k + 1, len(zs) - 1)]
-        res = minimize_scalar(lambda s: -self.model.packing(self.state(s)[1])[0][0], bounds=(lo, hi),
-                              method="bounded", options={"xatol": 1e-12})
-        return float(res.x)
+        cuts = np.concatenate([[lo], mesh[(mesh > lo) & (mesh < hi)], [hi]])
+        best, best_value = zs[k], np.log(nu[k])
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            fit = self._chebyshev(a, b)
+            for z in _real_roots_in(fit.deriv(), a, b):
+                if fit(z) > best_value:
+                    best, best_value = z, fit(z)
+        return float(best)
 
     def mass_flow(self) -> np.ndarray:
         """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top."""
@@ -215,3 +237,12 @@ class AnisotropicOutputs:
             "shear_stress": shear / self.m_t,
         }
 
+
+def _real_roots_in(poly, a: float, b: float) -> list:
+    """Real roots of a numpy polynomial series in [a, b], ascending (none if its coefficients are not finite)."""
+    if not np.all(np.isfinite(poly.coef)):
+        return []
+    roots = poly.roots()
+    span = 1e-9 * (b - a)
+    real = roots[np.abs(roots.imag) <= span].real
+    return sorted(float(np.clip(r, a, b)) for r in real if a - span <= r <= b + span)

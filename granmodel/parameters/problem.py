@@ -72,17 +72,22 @@ class Problem(BaseModel):
         return self.vibration.beta(self.particles)
 
     def replace(self, path: str, value: Any) -> "Problem":
-        """A validated copy with the dotted field ``path`` (e.g. 'vibration.theta_deg') set."""
+        """A validated copy with the dotted field ``path`` (e.g. 'vibration.theta_deg') set.
+
+        Comma-separated paths are tied: 'particles.restitution,boundary.restitution' sets
+        e = e_w together (the e = e_w sweeps of Chapters 5 and 6).
+        """
         data = self.model_dump(by_alias=True)
-        node = data
-        keys = path.split(".")
-        for key in keys[:-1]:
-            if not isinstance(node, dict) or key not in node:
-                raise KeyError(f"no field '{path}' in Problem")
-            node = node[key]
-        if not isinstance(node, dict) or keys[-1] not in node:
-            raise KeyError(f"no field '{path}' in Problem")
-        node[keys[-1]] = value
+        for one in path.split(","):
+            node = data
+            keys = one.strip().split(".")
+            for key in keys[:-1]:
+                if not isinstance(node, dict) or key not in node:
+                    raise KeyError(f"no field '{one}' in Problem")
+                node = node[key]
+            if not isinstance(node, dict) or keys[-1] not in node:
+                raise KeyError(f"no field '{one}' in Problem")
+            node[keys[-1]] = value
         return Problem.model_validate(data)
 
     @classmethod

@@ -53,10 +53,17 @@ def solve_newton(problem, x0: np.ndarray, p: np.ndarray, tolerance: float, max_i
 
 
 def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float = 0.25) -> NewtonResult:
-    """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``."""
+    """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``.
+
+    The first steps reuse the factors left on ``problem`` by its previous chord solve (in a
+    sweep: the Jacobian of the neighbouring point).  Any factors are safe: a step is taken
+    only if it lowers ‖R‖∞, stale factors are replaced as soon as one does not, and
+    convergence is judged on the residual alone.
+    """
     x = np.asarray(x0, float).copy()
     r = _residual(problem, x, p)
-    res, lu, fresh, factorisations = _norm(r), None, False, 0
+    lu = getattr(problem, "chord_factors", None)
+    res, fresh, factorisations = _norm(r), False, 0
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)")
@@ -68,6 +75,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float =
                 lu = spla.splu(J, permc_spec="NATURAL")
             except RuntimeError:
                 break
+            problem.chord_factors = lu
             fresh, factorisations = True, factorisations + 1
         trial = x + lu.solve(-r)
         r_trial = _residual(problem, trial, p)
