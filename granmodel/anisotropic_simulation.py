@@ -30,8 +30,8 @@ from granmodel.solvers.solution import Solution
 SUMMARY_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
                 "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
 VELOCITY_KEYS = ("u_t_base", "u_t_top", "u_tau_base", "u_tau_top", "mass_flow_t", "mass_flow_tau")
-VELOCITY_FLOOR = 1e-6  # velocities below 1e-6 T^½(0) count as zero in the error estimate: a motionless
-# bed's ∫νu dz is round-off (~1e-15), whose mesh-to-mesh change must not read as discretisation error
+VELOCITY_FLOOR = 1e-4  # the error estimate measures velocities below 1e-4 T^½(0) absolutely (to 1e-10 T^½):
+# in a motionless bed u is zero only to the Newton tolerance (~1e-11), which must not read as mesh error
 
 
 def zeta_mesh(n_intervals: int, grading: float, zeta_top: float) -> np.ndarray:
@@ -127,7 +127,11 @@ class AnisotropicSimulation(Simulation):
         other = warm_start._outputs
         if len(warm_start.state) == self.compiled.n_unknowns and np.array_equal(other.compiled.mesh, self.compiled.mesh):
             return warm_start.state
-        return self._pack(self.compiled, lambda z: other.state(np.minimum(z, other.zeta_top)))
+        def profile(zeta):  # above the other truncation: same states, dilute ν ∝ P_33 ∝ e^{−ζ}
+            y, lam = other.state(np.minimum(zeta, other.zeta_top))
+            return y, lam - np.maximum(zeta - other.zeta_top, 0.0)
+
+        return self._pack(self.compiled, profile)
 
     # --- results ---------------------------------------------------------------------------
     def _outputs(self, compiled, X):
@@ -148,12 +152,28 @@ class AnisotropicSimulation(Simulation):
                 "second_moment_base": float(np.max(np.abs(r[1 + nb:1 + nb + 6]))),
                 "flux_top": float(np.max(top))}
 
+    def solve(self, warm_start: Solution | None = None) -> Solution:
+        """Solve (and refine the mesh) as :meth:`Simulation.solve`; then, while the bed is still denser than
+        the top definition ν = 1e-6 at the truncation ζ_top, re-solve with ζ_top deeper by 10."""
+        sol = super().solve(warm_start)
+        opts = sol.problem.solver
+        if not (sol.converged and sol.state is not None and opts.truncation_depth + 10.0 <= opts.max_truncation_depth
+                and _top_volume_fraction(sol._outputs) > TOP_VOLUME_FRACTION):
+            return sol
+        deeper = AnisotropicSimulation(sol.problem.replace("solver.truncation_depth", opts.truncation_depth + 10.0))
+        result = deeper.solve(warm_start=sol)
+        result.solver.message = (f"truncation deepened from ζ = {opts.truncation_depth:g} (ν there "
+                                 f"{_top_volume_fraction(sol._outputs):.2e} > {TOP_VOLUME_FRACTION:g}) "
+                                 + result.solver.message).strip()
+        result.solver.wall_time_s += sol.solver.wall_time_s
+        return result
+
     def _flags(self, out) -> list:
         flags = []
-        nu_top = float(out.model.packing(out.state(np.array([out.zeta_top]))[1])[0][0])
+        nu_top = _top_volume_fraction(out)
         if nu_top > TOP_VOLUME_FRACTION:
             flags.append(f"truncated top is denser (ν = {nu_top:.2e}) than the top definition ν = "
-                         f"{TOP_VOLUME_FRACTION:g}: increase solver.truncation_depth")
+                         f"{TOP_VOLUME_FRACTION:g}: increase solver.max_truncation_depth")
         low, zeta = out.least_second_moment()
         if not low > 0.0:
             flags.append(f"non_realisable_second_moment: T I + K̂ has eigenvalue {low:.3g} <= 0 at z = "
@@ -175,3 +195,8 @@ class AnisotropicSimulation(Simulation):
         errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in SUMMARY_KEYS]
         errs += [abs(summary[k] - other[k]) / scale_u for k in VELOCITY_KEYS]
         return float(max(errs))
+
+
+def _top_volume_fraction(out) -> float:
+    """ν at the truncation ζ_top."""
+    return float(out.model.packing(out.state(np.array([out.zeta_top]))[1])[0][0])

@@ -32,10 +32,16 @@ class SweepResult:
         return out
 
 
-def _start_mesh(problem: Problem, previous: Solution | None) -> Problem:
-    """Start on the mesh the previous point ended on (halved if its error estimate was far below target)."""
+def _start_discretisation(problem: Problem, previous: Solution | None) -> Problem:
+    """Start on the mesh the previous point ended on (halved if its error estimate was far below
+    target) and, for the anisotropic model, at its truncation depth."""
     opts = problem.solver
-    if previous is None or previous.solver.mesh_intervals <= opts.mesh_intervals:
+    if previous is None:
+        return problem
+    before = previous.problem.solver
+    if before.truncation_depth > opts.truncation_depth:
+        problem = problem.replace("solver.truncation_depth", before.truncation_depth)
+    if previous.solver.mesh_intervals <= opts.mesh_intervals:
         return problem
     n = previous.solver.mesh_intervals
     if previous.solver.error_estimate < opts.target_error / 100.0:
@@ -45,7 +51,7 @@ def _start_mesh(problem: Problem, previous: Solution | None) -> Problem:
 
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
                         depth: int = 0) -> Solution:
-    target = _start_mesh(problem.replace(path, value), previous)
+    target = _start_discretisation(problem.replace(path, value), previous)
     sol = Simulation(target).solve(warm_start=previous)
     if sol.converged or previous is None or depth >= 4 or not isinstance(value, (int, float)):
         return sol

@@ -151,7 +151,7 @@ def sweep_figures(out: Path, figures, config, only=None, progress: bool = True) 
                 name = f"{label} {key}".strip() if len(fig.outputs) > 1 else label
                 curves[name] = np.where(ok, table[key], np.nan)
                 styles[name], colors[name] = style, f"C{index if len(fig.series) > 1 else j}"
-            data[label] = {k: v.tolist() for k, v in table.items()}
+            data[label] = {**{k: v.tolist() for k, v in table.items()}, "flags": [s.flags for s in result.solutions]}
         stem = f"fig{fig.number.replace('.', '_')}"
         plot_sweep(np.asarray(fig.values), curves, fig.xlabel, fig.ylabel, out / f"{stem}.png",
                    f"Fig {fig.number}: {fig.caption}", styles, colors)

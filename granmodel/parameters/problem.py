@@ -28,8 +28,10 @@ class SolverOptions(BaseModel):
     error_estimate: bool = Field(True, description="also solve on a mesh of half the intervals and compare")
     target_error: float = Field(1e-6, gt=0.0, description="refine (double the intervals) while the estimate exceeds")
     max_mesh_intervals: int = Field(256, ge=4, le=4000, description="refinement stops at this many intervals")
-    truncation_depth: float = Field(25.0, ge=8.0, le=60.0, description=(
+    truncation_depth: float = Field(25.0, ge=8.0, le=80.0, description=(
         "anisotropic model: the domain ends at ζ = −ln(1 − m/m_t) = this value (mass fraction e^−ζ above)"))
+    max_truncation_depth: float = Field(55.0, ge=8.0, le=80.0, description=(
+        "anisotropic model: the truncation deepens by 10 while the top (ν = 1e-6) lies above it, up to this"))
     quadrature: QuadratureOptions = QuadratureOptions()
 
 
