@@ -186,7 +186,7 @@ class AnisotropicSimulation(Simulation):
         _, coarse = _compiled(*self._coarse_key)
         fine = self.compiled.interpolant(X)
         opts = self.problem.solver
-        res = solve_newton(coarse, self._pack(coarse, lambda z: (fine(z)[0], fine(z)[1][:, 0])), self.p,
+        res = solve_newton(coarse, self._pack(coarse, lambda z: _states_and_logit(fine(z))), self.p,
                            opts.tolerance, opts.max_iterations)
         if not res.converged:
             return float("inf")
@@ -200,3 +200,9 @@ class AnisotropicSimulation(Simulation):
 def _top_volume_fraction(out) -> float:
     """ν at the truncation ζ_top."""
     return float(out.model.packing(out.state(np.array([out.zeta_top]))[1])[0][0])
+
+
+def _states_and_logit(interpolated):
+    """(states, λ) from a collocation interpolant's (states, algebraics)."""
+    y, a = interpolated
+    return y, a[:, 0]
