@@ -30,6 +30,10 @@ from granmodel.solvers.solution import Solution
 SUMMARY_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
                 "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
 VELOCITY_KEYS = ("u_t_base", "u_t_top", "u_tau_base", "u_tau_top", "mass_flow_t", "mass_flow_tau")
+INCLINED_LIMITATION = (
+    "inclined_bed_unsupported: for Φ > 0 the dilute top must carry the shear m_t sinΦ e^{-ζ} by the kinetic "
+    "stress νT k̂13 while ∂S_nt/∂(du/dz) ∝ ν²G vanishes like e^{-2ζ}; with du/dz solved from S the discrete "
+    "problem is singular there (docs/reconstructions.md, 'Inclined beds')")
 VELOCITY_FLOOR = 1e-4  # the error estimate measures velocities below 1e-4 T^½(0) absolutely (to 1e-10 T^½):
 # in a motionless bed u is zero only to the Newton tolerance (~1e-11), which must not read as mesh error
 
@@ -156,6 +160,8 @@ class AnisotropicSimulation(Simulation):
         """Solve (and refine the mesh) as :meth:`Simulation.solve`; then, while the bed is still denser than
         the top definition ν = 1e-6 at the truncation ζ_top, re-solve with ζ_top deeper by 10."""
         sol = super().solve(warm_start)
+        if not sol.converged and self.inclination != 0.0:
+            sol.flags.append(INCLINED_LIMITATION)
         opts = sol.problem.solver
         if not (sol.converged and sol.state is not None and opts.truncation_depth + 10.0 <= opts.max_truncation_depth
                 and _top_volume_fraction(sol._outputs) > TOP_VOLUME_FRACTION):

@@ -119,11 +119,17 @@ def test_local_state_feeds_velocity_distribution(normal):
 
 
 def test_inclined_bed_is_reported_not_faked():
-    sol = Simulation(_problem(bed__inclination_deg=3.0, vibration__phase_nt_deg=0.0)).solve()
-    if not sol.converged:
-        assert any("not converged" in f for f in sol.flags)
-    else:
-        assert sol.identities["shear_stress"] < 1e-10
+    sol = Simulation(_problem(bed__inclination_deg=0.1, vibration__phase_nt_deg=0.0)).solve()
+    assert not sol.converged
+    assert any(f.startswith("inclined_bed_unsupported") for f in sol.flags)
+    assert any("not converged" in f for f in sol.flags)
+
+
+@pytest.mark.xfail(strict=True, reason="inclined beds: singular dilute top in the du/dz-from-S formulation "
+                   "(docs/reconstructions.md, 'Inclined beds')")
+def test_inclined_bed_converges_with_its_shear_stress():
+    sol = Simulation(_problem(bed__inclination_deg=0.1, vibration__phase_nt_deg=0.0)).solve()
+    assert sol.converged and sol.identities["shear_stress"] < 1e-10
 
 
 def test_non_realisable_second_moment_is_flagged(driven):
