@@ -34,8 +34,8 @@ INCLINED_LIMITATION = (
     "inclined_bed_unsupported: for Φ > 0 the dilute top must carry the shear m_t sinΦ e^{-ζ} by the kinetic "
     "stress νT k̂13 while ∂S_nt/∂(du/dz) ∝ ν²G vanishes like e^{-2ζ}; with du/dz solved from S the discrete "
     "problem is singular there (docs/reconstructions.md, 'Inclined beds')")
-VELOCITY_FLOOR = 1e-4  # the error estimate measures velocities below 1e-4 T^½(0) absolutely (to 1e-10 T^½):
-# in a motionless bed u is zero only to the Newton tolerance (~1e-11), which must not read as mesh error
+VELOCITY_FLOOR = 1e-3  # the error estimate measures u below 1e-3 T^½(0) (mass flows below 1e-3 m_t T^½(0))
+# absolutely, to 1e-9 T^½ at the 1e-6 target: in a motionless bed u is zero only to the Newton tolerance
 
 
 def zeta_mesh(n_intervals: int, grading: float, zeta_top: float) -> np.ndarray:
@@ -197,9 +197,11 @@ class AnisotropicSimulation(Simulation):
         if not res.converged:
             return float("inf")
         other = self._outputs(coarse, res.x).summary()
-        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS), VELOCITY_FLOOR * summary["T_sqrt_base"])
+        floor = VELOCITY_FLOOR * summary["T_sqrt_base"]
+        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS[:4]), floor)
+        scale_flow = max(abs(summary["mass_flow_t"]), abs(summary["mass_flow_tau"]), floor * self.problem.bed.mass_holdup)
         errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in SUMMARY_KEYS]
-        errs += [abs(summary[k] - other[k]) / scale_u for k in VELOCITY_KEYS]
+        errs += [abs(summary[k] - other[k]) / (scale_flow if k.startswith("mass") else scale_u) for k in VELOCITY_KEYS]
         return float(max(errs))
 
 
