@@ -10,11 +10,18 @@ from pathlib import Path
 import numpy as np
 
 SUMMARY_KEYS = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau", "converged"]
+ANISOTROPIC_KEYS = ["T_n_base", "T_t_base", "T_tau_base", "u_t_top", "u_tau_top", "mass_flow_t", "mass_flow_tau"]
+
+
+def _keys(summary) -> list:
+    """The printed summary keys (the anisotropic ones too when the model has them)."""
+    extra = [k for k in ANISOTROPIC_KEYS if k in summary]
+    return SUMMARY_KEYS[:-1] + extra + SUMMARY_KEYS[-1:]
 
 
 def _print_summary(sol) -> None:
-    for key in SUMMARY_KEYS:
-        print(f"  {key:12s} {sol.summary[key]}")
+    for key in _keys(sol.summary):
+        print(f"  {key:13s} {sol.summary[key]}")
     rep = sol.solver
     print(f"  solver: {rep.method}, {rep.iterations} iterations, residual {rep.residual:.2e}, "
           f"{rep.mesh_intervals}x{rep.degree} mesh, error estimate {rep.error_estimate}, {rep.wall_time_s:.3f} s")
@@ -71,7 +78,7 @@ def cmd_sweep(args) -> int:
 
     result = sweep(_load(args.config), args.field, _parse_values(args.values), progress=not args.quiet)
     table = result.table()
-    keys = [k for k in SUMMARY_KEYS if k != "converged"]
+    keys = [k for k in _keys(table) if k != "converged"]
     print(" ".join(f"{k:>12s}" for k in [args.field] + keys + ["converged"]))
     for i, v in enumerate(result.values):
         row = [v] + [table[k][i] for k in keys]

@@ -19,6 +19,17 @@ def test_solve_writes_json_and_plot(tmp_path, capsys):
     assert "T_sqrt_base" in capsys.readouterr().out
 
 
+def test_solve_prints_the_anisotropic_summary(tmp_path, capsys):
+    cfg = tmp_path / "a.yaml"
+    cfg.write_text(yaml.safe_dump({**FIG51, "closure": "anisotropic",
+                                   "vibration": {**FIG51["vibration"], "phase_nt_deg": 0.0}}))
+    assert main(["solve", str(cfg), "--json", str(tmp_path / "a.json")]) == 0
+    text = capsys.readouterr().out
+    for key in ("T_n_base", "T_tau_base", "u_t_top", "mass_flow_t"):
+        assert key in text
+    assert json.loads((tmp_path / "a.json").read_text())["summary"]["mass_flow_t"] > 0.0
+
+
 def test_list_shows_builtin_plugins(capsys):
     assert main(["list"]) == 0
     text = capsys.readouterr().out
