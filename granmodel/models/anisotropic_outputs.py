@@ -104,8 +104,8 @@ class AnisotropicOutputs:
 
     def _dense_zeta(self, per_interval: int = 8) -> np.ndarray:
         mesh = self.compiled.mesh
-        pts = [np.linspace(mesh[i], mesh[i + 1], per_interval, endpoint=False) for i in range(len(mesh) - 1)]
-        return np.concatenate(pts + [[mesh[-1]]])
+        inner = mesh[:-1, None] + np.diff(mesh)[:, None] * (np.arange(per_interval) / per_interval)[None, :]
+        return np.append(inner.ravel(), mesh[-1])
 
     def _log_nu(self, zeta):
         return np.log(self.model.packing(self.state(zeta)[1])[0])
