@@ -4,6 +4,11 @@ The base case is that of Figs 6.5–6.12: m_t = 5, e = e_w = .9, r = 1, E = 4, s
 array Δ = .22 (as a skew array, so α and Δ_α can be swept), closure 'anisotropic'.
 Driven flows (Figs 6.36 on) use ξ_nt = 0 and ξ_nτ = 90°.  Heights and "top" values
 follow granmodel.models.anisotropic_outputs (β: 99 % of m_t; top: ν = 1e-6).
+
+Where captions and text disagree the text is followed (docs/reconstructions.md, "Chapter 6
+figures"): the captions of Figs 6.42 and 6.43 are swapped (6.42 is the τ-motion, 6.43 the
+t-motion vs α), Fig 6.44 uses ξ_nt = 0 (its caption's 90° gives no motion), Figs 6.39/6.40 use
+θ = 60° with V_n² = .75 (the text's 2.25 contradicts θ).  The swept ranges are ours.
 """
 from __future__ import annotations
 
@@ -34,7 +39,7 @@ THETA = list(np.linspace(0.0, 90.0, 19))
 PHI = list(np.linspace(0.0, 90.0, 19))
 SPACING = list(np.linspace(-1.0, 0.22, 21))
 ALPHA = list(np.linspace(0.0, 90.0, 19))
-ENERGY = list(np.linspace(0.0, 16.0, 17))  # T_τ(0) peaks near E = 12 (Fig 6.21 text)
+ENERGY = list(np.linspace(0.0, 16.0, 17))  # T_τ(0) rises, then falls (Fig 6.21 text): peak at E ≈ 13
 MASS = list(np.linspace(2.5, 20.0, 15))
 RESTITUTION = list(np.linspace(0.6, 0.95, 15))
 SIZE_RATIO = list(np.linspace(0.5, 2.0, 16))
