@@ -16,6 +16,9 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 
+CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
+
+
 @dataclass
 class NewtonResult:
     x: np.ndarray
@@ -64,6 +67,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float =
     r = _residual(problem, x, p)
     lu = getattr(problem, "chord_factors", None)
     res, fresh, factorisations = _norm(r), False, 0
+    max_iterations = min(max_iterations, CHORD_MAX_ITERATIONS)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)")
