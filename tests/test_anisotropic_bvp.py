@@ -39,7 +39,7 @@ def test_converged_with_report(normal, driven):
 def test_conservation_identities(normal, driven):
     for sol in (normal, driven):
         ident = sol.identities
-        assert ident["base_normal_stress"] < 1e-12  # P_nn(0) = m_t
+        assert ident["base_normal_stress"] < 10 * sol.problem.solver.tolerance  # P_nn(0) = m_t (algebraic, to tol)
         assert ident["mass_integral"] < 1e-5  # ∫ν dz = m_t (Simpson on the profile grid)
         assert ident["energy_balance"] < 1e-8  # q_ii(0) = ∫ −dq_ii/dz dz
         assert ident["shear_stress"] < 1e-12  # S_nt = S_nτ = 0 everywhere
