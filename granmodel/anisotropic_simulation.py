@@ -24,16 +24,14 @@ from granmodel.models.anisotropic_free_surface import (
 from granmodel.models.anisotropic_outputs import TOP_VOLUME_FRACTION, AnisotropicOutputs
 from granmodel.simulation import Simulation
 from granmodel.solvers.collocation import CollocationProblem
-from granmodel.solvers.newton import solve_newton
+from granmodel.solvers.newton import NewtonResult, solve_newton
 from granmodel.solvers.solution import Solution
 
 SUMMARY_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
                 "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
 VELOCITY_KEYS = ("u_t_base", "u_t_top", "u_tau_base", "u_tau_top", "mass_flow_t", "mass_flow_tau")
-INCLINED_LIMITATION = (
-    "inclined_bed_unsupported: for Φ > 0 the dilute top must carry the shear m_t sinΦ e^{-ζ} by the kinetic "
-    "stress νT k̂13 while ∂S_nt/∂(du/dz) ∝ ν²G vanishes like e^{-2ζ}; with du/dz solved from S the discrete "
-    "problem is singular there (docs/reconstructions.md, 'Inclined beds')")
+INCLINED_TRUNCATION = 10.0  # ζ_top for Φ > 0: du/dz in the dilute top carries round-off ~1e-16 e^{ζ}
+# (docs/reconstructions.md, "Inclined beds"); the mass above, e^{-10} = 4.5e-5 of m_t, is not resolved
 VELOCITY_FLOOR = 1e-3  # the error estimate measures u below 1e-3 T^½(0) (mass flows below 1e-3 m_t T^½(0))
 # absolutely, to 1e-9 T^½ at the 1e-6 target: in a motionless bed u is zero only to the Newton tolerance
 
@@ -73,13 +71,19 @@ class AnisotropicSimulation(Simulation):
         self._setup_common(problem)
         spec, opts = problem.closure, problem.solver
         key = (spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind)
-        tail = (opts.degree, opts.mesh_grading, self.n_nodes, opts.truncation_depth)
+        self.inclination = np.radians(problem.bed.inclination_deg)
+        self.zeta_top = opts.truncation_depth if self.inclination == 0.0 else min(opts.truncation_depth,
+                                                                                 INCLINED_TRUNCATION)
+        tail = (opts.degree, opts.mesh_grading, self.n_nodes, self.zeta_top)
         self.model, self.compiled = _compiled(*key, opts.mesh_intervals, *tail)
         self._coarse_key = key + (max(opts.mesh_intervals // 2, 4),) + tail
-        self.inclination = np.radians(problem.bed.inclination_deg)
-        self.p = ca.DM(self.model.layout.pack(
+        self.p = self._with_inclination(self.inclination)
+
+    def _with_inclination(self, inclination_rad: float) -> ca.DM:
+        problem = self.problem
+        return ca.DM(self.model.layout.pack(
             problem.bed.mass_holdup, problem.particles.restitution, self.boundary.restitution, self.beta, self.rule,
-            self.projector, self.inclination, self.boundary.contact_distance()))
+            self.projector, inclination_rad, self.boundary.contact_distance()))
 
     # --- initial guess ---------------------------------------------------------------------
     def isotropic_counterpart(self, m_t: float | None = None) -> Solution:
@@ -93,7 +97,10 @@ class AnisotropicSimulation(Simulation):
         return Simulation(iso).solve()
 
     def initial_guess(self, m_t: float | None = None) -> np.ndarray:
-        """Isotropic solution (K̂ = 0, uniform slip), its fluxes scaled to f = q/(w(1 − x)²)."""
+        """Isotropic solution (K̂ = 0, uniform slip), its fluxes scaled to f = q/(w(1 − x)²); for an
+        inclined bed, the flat-bed solution continued in Φ (:meth:`_inclination_continuation`)."""
+        if self.inclination != 0.0 and m_t is None:
+            return self._inclination_continuation()
         m_t = self.problem.bed.mass_holdup if m_t is None else m_t
         iso = self.isotropic_counterpart(m_t)
         if not iso.converged:
@@ -115,6 +122,38 @@ class AnisotropicSimulation(Simulation):
             return y, lam
 
         return self._pack(self.compiled, profile)
+
+    def _inclination_continuation(self, first_step: float = 1e-3) -> np.ndarray:
+        """Solve the flat bed (Φ = 0) on this discretisation, then raise Φ geometrically (×4 per step,
+        step factor square-rooted on failure, given up below 1.05) to the target: the unknowns at the
+        last Φ reached (the solve that follows reports whether that is the target)."""
+        opts = self.problem.solver
+        flat = self.problem.replace("bed.inclination_deg", 0.0).replace("solver.error_estimate", False)
+        flat = flat.replace("solver.truncation_depth", self.zeta_top).replace("solver.max_truncation_depth",
+                                                                              self.zeta_top)
+        start = AnisotropicSimulation(flat).solve()
+        self._continued = (start.state, 0.0)
+        if not start.converged:
+            return start.state
+        x, phi, factor = start.state, 0.0, 4.0
+        while phi < self.inclination and factor > 1.05:
+            trial_phi = min(self.inclination, max(phi * factor, first_step * self.inclination))
+            res = solve_newton(self.compiled, x, self._with_inclination(trial_phi), opts.tolerance,
+                               min(opts.max_iterations, 20))
+            if res.converged:
+                x, phi = res.x, trial_phi
+            else:
+                factor = factor ** 0.5
+        self._continued = (x, phi)
+        return x
+
+    def _mass_continuation(self, start: float = 1.0):
+        """m_t continuation (:meth:`Simulation._mass_continuation`); not for inclined beds, whose cold
+        start is already a continuation (in Φ, from the flat bed)."""
+        if self.inclination == 0.0:
+            return super()._mass_continuation(start)
+        return NewtonResult(self._continued[0], False, 0, np.inf, "Φ continuation",
+                            f"Φ continuation from the flat bed stopped at Φ = {np.degrees(self._continued[1]):.4g}°")
 
     def _pack(self, compiled, profile) -> np.ndarray:
         """Collocation unknowns from ``profile(ζ) -> (states (n, 14), λ (n,))``."""
@@ -160,10 +199,9 @@ class AnisotropicSimulation(Simulation):
         """Solve (and refine the mesh) as :meth:`Simulation.solve`; then, while the bed is still denser than
         the top definition ν = 1e-6 at the truncation ζ_top, re-solve with ζ_top deeper by 10."""
         sol = super().solve(warm_start)
-        if not sol.converged and self.inclination != 0.0:
-            sol.flags.append(INCLINED_LIMITATION)
         opts = sol.problem.solver
-        if not (sol.converged and sol.state is not None and opts.truncation_depth + 10.0 <= opts.max_truncation_depth
+        if not (sol.converged and sol.state is not None and self.inclination == 0.0
+                and opts.truncation_depth + 10.0 <= opts.max_truncation_depth
                 and _top_volume_fraction(sol._outputs) > TOP_VOLUME_FRACTION):
             return sol
         deeper = AnisotropicSimulation(sol.problem.replace("solver.truncation_depth", opts.truncation_depth + 10.0))
@@ -177,7 +215,10 @@ class AnisotropicSimulation(Simulation):
     def _flags(self, out) -> list:
         flags = []
         nu_top = _top_volume_fraction(out)
-        if nu_top > TOP_VOLUME_FRACTION:
+        if nu_top > TOP_VOLUME_FRACTION and self.inclination != 0.0:
+            flags.append(f"inclined_truncated_top: Φ > 0 is solved on ζ <= {self.zeta_top:g} (ν = {nu_top:.2e} "
+                         "there); top values are taken at ζ_top (docs/reconstructions.md, 'Inclined beds')")
+        elif nu_top > TOP_VOLUME_FRACTION:
             flags.append(f"truncated top is denser (ν = {nu_top:.2e}) than the top definition ν = "
                          f"{TOP_VOLUME_FRACTION:g}: increase solver.max_truncation_depth")
         low, zeta = out.least_second_moment()

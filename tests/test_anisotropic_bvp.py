@@ -118,18 +118,37 @@ def test_local_state_feeds_velocity_distribution(normal):
     assert simpson(C**2 * P, x=C) == pytest.approx(ls["T"] + ls["Khat"][2, 2], rel=1e-6)  # ⟨C_n²⟩ = T_n
 
 
-def test_inclined_bed_is_reported_not_faked():
-    sol = Simulation(_problem(bed__inclination_deg=0.1, vibration__phase_nt_deg=0.0)).solve()
-    assert not sol.converged
-    assert any(f.startswith("inclined_bed_unsupported") for f in sol.flags)
+@pytest.fixture(scope="module")
+def inclined():
+    """Φ = 1°, no vibrational drive (ξ = 90°): gravity alone drives the flow down the slope."""
+    return Simulation(_problem(bed__inclination_deg=1.0)).solve()
+
+
+def test_inclined_bed_converges_with_its_shear_stress(inclined):
+    sol = inclined
+    assert sol.converged and sol.solver.residual < 1e-9
+    assert [f.split(":")[0] for f in sol.flags] == ["inclined_truncated_top"]  # solved on ζ <= 10
+    ids = sol.identities
+    assert ids["shear_stress"] < 1e-12  # S_nt = −m_t sinΦ (1 − x), S_nτ = 0 at every height
+    assert ids["base_normal_stress"] < 10 * sol.problem.solver.tolerance  # P_nn(0) = m_t cos Φ
+    assert ids["energy_balance"] < 1e-8 and ids["mass_integral"] < 1e-5
+    s, u = sol.summary, sol.profiles["u_t"]
+    assert 0.0 < s["u_t_base"] < u[len(u) // 2] < s["u_t_top"]  # sheared downhill, faster on top
+    assert abs(s["u_tau_top"]) < 1e-9 and s["mass_flow_t"] > 0.0
+
+
+def test_inclined_bed_does_not_depend_on_the_truncation(inclined):
+    shallow = Simulation(inclined.problem.replace("solver.truncation_depth", 8.0)).solve(warm_start=inclined)
+    assert shallow.converged
+    for key in ("T_sqrt_base", "T_n_base", "u_t_base", "nu_base", "beta", "mass_flow_t"):
+        assert shallow.summary[key] == pytest.approx(inclined.summary[key], rel=1e-6)
+    assert shallow.summary["u_t_top"] == pytest.approx(inclined.summary["u_t_top"], rel=1e-2)  # at ζ = 8 vs 10
+
+
+def test_steep_inclined_bed_is_reported_not_faked():
+    sol = Simulation(_problem(bed__inclination_deg=15.0)).solve()
+    assert not sol.converged and "Φ continuation from the flat bed stopped" in sol.solver.message
     assert any("not converged" in f for f in sol.flags)
-
-
-@pytest.mark.xfail(strict=True, reason="inclined beds: singular dilute top in the du/dz-from-S formulation "
-                   "(docs/reconstructions.md, 'Inclined beds')")
-def test_inclined_bed_converges_with_its_shear_stress():
-    sol = Simulation(_problem(bed__inclination_deg=0.1, vibration__phase_nt_deg=0.0)).solve()
-    assert sol.converged and sol.identities["shear_stress"] < 1e-10
 
 
 def test_non_realisable_second_moment_is_flagged(driven):

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse.linalg as spla
 
-
 CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
 
 
