@@ -80,8 +80,8 @@ class AnisotropicFreeSurface:
 
     def __init__(self, closure: SecondMomentClosure, boundary_cls, layout: AnisotropicLayout, zeta_top: float):
         self.closure, self.boundary_cls, self.layout, self.zeta_top = closure, boundary_cls, layout, zeta_top
-        self._local, self.normal_stress, log_p = self._local_function()
-        self._functions, self._mapped = {"local": self._local, "log_normal_stress": log_p}, {}
+        self._local, self.normal_stress, refine = self._local_function()
+        self._functions, self._mapped = {"local": self._local, "refine_logit": refine}, {}
 
     # --- fields -------------------------------------------------------------------------
     packing = IsotropicFreeSurface.packing  # ν(λ) and 1 − ν/ν_m, the same logit map
@@ -92,15 +92,15 @@ class AnisotropicFreeSurface:
         return ca.vertcat(p[0], p[1], p[o], p[o + 1])
 
     def mapped(self, name: str, n: int) -> ca.Function:
-        """The local function ('local') or (ln P_33, ∂ ln P_33/∂λ) ('log_normal_stress') mapped over n points,
-        built once per n."""
+        """The local function ('local') or two Newton steps for λ on P_33 ('refine_logit') mapped over
+        n points, built once per n."""
         if (name, n) not in self._mapped:
             self._mapped[name, n] = self._functions[name].map(n)
         return self._mapped[name, n]
 
     def _local_function(self):
         """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), h): built once;
-        (y, λ, ·) ↦ P_33 (4.6); and (y, λ, ·) ↦ (ln P_33, ∂ ln P_33/∂λ) for Newton on λ.  du/dz solves S = P_31, P_32 (4.2), (4.4); the gradients solve q = Q_3··
+        (y, λ, ·) ↦ P_33 (4.6); and (ζ, y, λ, ·) ↦ λ after two Newton steps on P_33 = m_t cos Φ e^{−ζ}.  du/dz solves S = P_31, P_32 (4.2), (4.4); the gradients solve q = Q_3··
         (4.19)–(4.24); dq/dz is the steady balance (2.18) = (4.7)–(4.12)."""
         zeta, lam = ca.SX.sym("zeta"), ca.SX.sym("lam")
         y, p = ca.SX.sym("y", self.n_states), ca.SX.sym("local_p", 4)
@@ -126,10 +126,14 @@ class AnisotropicFreeSurface:
         rate = ca.substitute(rate, ca.vertcat(dU, grads), ca.vertcat(du, g))
         h = m_t * eps / nu
         p_nn = ca.substitute(c["P_nn"], dU, ca.DM.zeros(2))  # P_33 does not depend on du/dz (D_33 = tr D = 0)
-        log_p = ca.log(p_nn)
+        log_p = ca.Function("log_p", [y, lam, p], [ca.log(p_nn), ca.jacobian(ca.log(p_nn), lam)])
+        refined = lam
+        for _ in range(2):  # Newton on ln P_33 = ln(m_t cos Φ) − ζ (4.5), (4.6)
+            value, slope = log_p(y, refined, p)
+            refined = refined - (value - ca.log(m_t * p[2]) + zeta) / slope
         return (ca.Function("local", [zeta, y, lam, p], [du, g, rate, h]),
                 ca.Function("normal_stress", [y, lam, p], [p_nn]),
-                ca.Function("log_normal_stress", [y, lam, p], [log_p, ca.jacobian(log_p, lam)]))
+                ca.Function("refine_logit", [zeta, y, lam, p], [refined]))
 
     def rhs(self, zeta, y, lam, p):
         """d y/dζ = h d y/dz: dw/dz and dK̂/dz from (4.19)–(4.24), du/dz from (4.2), (4.4), dq/dz from

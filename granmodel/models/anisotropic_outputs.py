@@ -1,6 +1,8 @@
 """Profiles, summary quantities and conservation checks of a solved Chapter 4/6 problem."""
 from __future__ import annotations
 
+from functools import cached_property
+
 import casadi as ca
 import numpy as np
 
@@ -33,15 +35,11 @@ class AnisotropicOutputs:
         du, g, rate, h = (np.asarray(o) for o in out)
         return du.T, g.T, rate.T, h.ravel()
 
-    def _refined_logit(self, zeta, y, lam, steps=2):
-        """Newton on ln P_33(y, λ) = ln(m_t cos Φ) − ζ (4.6) from the interpolated λ."""
-        target = np.log(self.m_t * self.cos_phi) - zeta
-        fn = self.model.mapped("log_normal_stress", len(lam))
-        for _ in range(steps):
-            with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
-                log_p, slope = (np.asarray(o).ravel() for o in fn(np.asarray(y, float).T, lam[None, :], self._lp))
-            lam = lam - (log_p - target) / slope
-        return lam
+    def _refined_logit(self, zeta, y, lam):
+        """Two Newton steps on ln P_33(y, λ) = ln(m_t cos Φ) − ζ (4.6) from the interpolated λ."""
+        with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
+            fn = self.model.mapped("refine_logit", len(lam))
+            return np.asarray(fn(zeta[None, :], np.asarray(y, float).T, lam[None, :], self._lp)).ravel()
 
     def state(self, zeta):
         """States y (n, 14), λ (n,) at ζ (the end values of λ are unknowns of the solve)."""
@@ -58,7 +56,9 @@ class AnisotropicOutputs:
     def fields(self, zeta) -> dict:
         """ν, T, K̂ components, u, q and gradients at ζ (numpy arrays)."""
         zeta = np.atleast_1d(np.asarray(zeta, float))
-        y, lam = self.state(zeta)
+        return self._fields(zeta, *self.state(zeta))
+
+    def _fields(self, zeta, y, lam) -> dict:
         nu, free = self.model.packing(lam)
         w = np.exp(y[:, 0])
         T = w**2
@@ -118,10 +118,16 @@ class AnisotropicOutputs:
         return c.fit(0.5 * (b - a) * (s + 1.0) + a, self._log_nu(0.5 * (b - a) * (s + 1.0) + a), points - 1,
                      domain=[a, b])
 
+    @cached_property
+    def _dense(self):
+        """(ζ, y, λ, ν) at 8 points per mesh interval, shared by the top, peak and realisability scans."""
+        zs = self._dense_zeta(8)
+        y, lam = self.state(zs)
+        return zs, y, lam, self.model.packing(lam)[0]
+
     def top_zeta(self) -> float:
         """ζ where ν = TOP_VOLUME_FRACTION (ζ_top if the truncated top is denser)."""
-        zs = self._dense_zeta(2)
-        nu = self.model.packing(self.state(zs)[1])[0]
+        zs, _, _, nu = self._dense
         if nu[-1] >= TOP_VOLUME_FRACTION:
             return self.zeta_top
         k = int(np.nonzero(nu < TOP_VOLUME_FRACTION)[0][0])
@@ -134,8 +140,8 @@ class AnisotropicOutputs:
 
         The second moment ⟨C C⟩ = T I + K̂ must be positive definite; the closures are linear
         in K̂ (Section 2.4), so strongly driven beds can leave that range."""
-        zs = self._dense_zeta(4)
-        f = self.fields(zs)
+        zs, y, lam, _ = (a[::2] for a in self._dense)  # 4 points per interval
+        f = self._fields(zs, y, lam)
         M = np.empty((len(zs), 3, 3))
         M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = f["T_t"], f["T_tau"], f["T_n"]
         M[:, 0, 1] = M[:, 1, 0] = f["k12"]
@@ -148,8 +154,7 @@ class AnisotropicOutputs:
     def density_peak(self) -> float:
         """ζ of the maximum of ν (0 if ν decreases from the base): stationary points of the
         Chebyshev interpolant of ln ν in the mesh intervals next to the densest sample."""
-        zs = self._dense_zeta(8)
-        nu = self.model.packing(self.state(zs)[1])[0]
+        zs, _, _, nu = self._dense
         k = int(np.argmax(nu))
         if k == 0:
             return 0.0
@@ -192,9 +197,10 @@ class AnisotropicOutputs:
         return {k: float(v) for k, v in out.items()}
 
     def profiles(self) -> dict:
-        zs = self._dense_zeta()
-        zs = zs[zs <= self.top_zeta()]
-        f = self.fields(zs)
+        zs, y, lam, _ = self._dense
+        keep = zs <= self.top_zeta()
+        zs = zs[keep]
+        f = self._fields(zs, y[keep], lam[keep])
         keys = ("nu", "T", "T_n", "T_t", "T_tau", "khat11", "khat22", "khat33", "k12", "k13", "k23",
                 "u_t", "u_tau", "q", "dT_dz")
         out = {"z": self.height(zs), "m": self.m_t * (1.0 - np.exp(-zs))}

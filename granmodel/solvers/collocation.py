@@ -159,13 +159,15 @@ class CollocationProblem:
 
     @staticmethod
     def _lagrange(points: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Lagrange basis through ``points`` evaluated at s, shape (len(s), len(points))."""
-        out = np.ones((len(s), len(points)))
-        for k in range(len(points)):
-            for r in range(len(points)):
-                if r != k:
-                    out[:, k] *= (s - points[r]) / (points[k] - points[r])
-        return out
+        """Lagrange basis through ``points`` evaluated at s, shape (len(s), len(points)):
+        ℓ_k(s) = Π_{r≠k} (s − x_r)/(x_k − x_r), from prefix and suffix products of (s − x_r)."""
+        diff = np.asarray(s, float)[:, None] - points[None, :]
+        ones = np.ones((len(diff), 1))
+        prefix = np.cumprod(np.hstack([ones, diff[:, :-1]]), axis=1)
+        suffix = np.cumprod(np.hstack([ones, diff[:, :0:-1]]), axis=1)[:, ::-1]
+        gaps = points[:, None] - points[None, :]
+        np.fill_diagonal(gaps, 1.0)
+        return prefix * suffix / np.prod(gaps, axis=1)[None, :]
 
     def interpolant(self, X: np.ndarray):
         """Callable x ↦ (states (len(x), ns), algebraics (len(x), na)) from the collocation polynomials.
