@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from bench_isotropic import CONFIG, cold_and_warm, timed
+from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, timed
 
 from granmodel import anisotropic_simulation
 from granmodel.parameters.problem import Problem
@@ -37,20 +37,10 @@ def main() -> dict:
     first_s, _ = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
     api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False), repeat=3)
     return {
-        "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
-                f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
-                f"{sim.n_nodes} boundary quadrature nodes",
-        "cold_build_s": build_s,
-        "cold_build_casadi_s": sim.compiled.build_time,
-        "cold_solve_s": cold_s,
+        **cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res),
         "cold_solve_method": sol.solver.method,
-        "cold_solve_residual": sol.solver.residual,
-        "cold_solve_error_estimate": sol.solver.error_estimate,
-        "warm_resolve_s": warm_s,
         "warm_resolve_fresh_factors_s": fresh_s,
         "warm_resolve_method": res.method,
-        "warm_resolve_iterations": res.iterations,
-        "warm_resolve_residual": res.residual,
         "sweep50_newton_only_s": sweep_raw_s,
         "sweep50_last_residual": worst,
         "sweep50_full_api_first_s": first_s,

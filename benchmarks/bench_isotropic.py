@@ -62,6 +62,23 @@ def cold_and_warm(problem: Problem, compiled_cache):
     return build_s, sim, cold_s, sol, (warm_s, cold_factors_s), res, thetas, params
 
 
+def cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res) -> dict:
+    """The report entries both benchmarks share: mesh, cold build and solve, warm re-solve."""
+    return {
+        "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
+                f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
+                f"{sim.n_nodes} boundary quadrature nodes",
+        "cold_build_s": build_s,
+        "cold_build_casadi_s": sim.compiled.build_time,
+        "cold_solve_s": cold_s,
+        "cold_solve_residual": sol.solver.residual,
+        "cold_solve_error_estimate": sol.solver.error_estimate,
+        "warm_resolve_s": warm_s,
+        "warm_resolve_iterations": res.iterations,
+        "warm_resolve_residual": res.residual,
+    }
+
+
 def main() -> dict:
     problem = Problem.model_validate(CONFIG)
     tol, it = problem.solver.tolerance, problem.solver.max_iterations
@@ -82,17 +99,7 @@ def main() -> dict:
     api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
 
     report = {
-        "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
-                f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
-                f"{sim.n_nodes} boundary quadrature nodes",
-        "cold_build_s": build_s,
-        "cold_build_casadi_s": sim.compiled.build_time,
-        "cold_solve_s": cold_s,
-        "cold_solve_residual": sol.solver.residual,
-        "cold_solve_error_estimate": sol.solver.error_estimate,
-        "warm_resolve_s": warm_s,
-        "warm_resolve_iterations": res.iterations,
-        "warm_resolve_residual": res.residual,
+        **cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res),
         "sweep50_newton_only_s": sweep_raw_s,
         "sweep50_worst_residual": worst,
         "sweep50_parameter_packing_s": pack_s,

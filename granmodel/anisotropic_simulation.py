@@ -201,14 +201,15 @@ class AnisotropicSimulation(Simulation):
         sol = super().solve(warm_start)
         opts = sol.problem.solver
         if not (sol.converged and sol.state is not None and self.inclination == 0.0
-                and opts.truncation_depth + 10.0 <= opts.max_truncation_depth
-                and _top_volume_fraction(sol._outputs) > TOP_VOLUME_FRACTION):
+                and opts.truncation_depth + 10.0 <= opts.max_truncation_depth):
+            return sol
+        nu_top = _top_volume_fraction(sol._outputs)
+        if nu_top <= TOP_VOLUME_FRACTION:
             return sol
         deeper = AnisotropicSimulation(sol.problem.replace("solver.truncation_depth", opts.truncation_depth + 10.0))
         result = deeper.solve(warm_start=sol)
         result.solver.message = (f"truncation deepened from ζ = {opts.truncation_depth:g} (ν there "
-                                 f"{_top_volume_fraction(sol._outputs):.2e} > {TOP_VOLUME_FRACTION:g}) "
-                                 + result.solver.message).strip()
+                                 f"{nu_top:.2e} > {TOP_VOLUME_FRACTION:g}) " + result.solver.message).strip()
         result.solver.wall_time_s += sol.solver.wall_time_s
         return result
 

@@ -100,8 +100,8 @@ def maximise(problem: Problem, path: str, key: str, low: float, high: float, gri
     """Maximise ``summary[key]`` over ``path`` ∈ [low, high] (e.g. the θ of largest mass flow, Fig 6.38).
 
     A warm-started sweep on ``grid`` points brackets the maximum; bounded Brent
-    (scipy ``minimize_scalar``) refines it to ``xtol``, each solve warm-started from the
-    nearest converged solution.  A failed solve anywhere makes the result unconverged.
+    (scipy ``minimize_scalar``) refines it to ``xtol``, each solve a sweep step from the
+    nearest converged solution (its mesh, warm start and step halving).  A failed solve anywhere makes the result unconverged.
     """
     from scipy.optimize import minimize_scalar
 
@@ -117,8 +117,8 @@ def maximise(problem: Problem, path: str, key: str, low: float, high: float, gri
     solved = dict(zip(values, coarse.solutions))
 
     def negative(v):
-        nearest = solved[min(solved, key=lambda u: abs(u - v))]
-        sol = Simulation(problem.replace(path, float(v))).solve(warm_start=nearest)
+        near = min(solved, key=lambda u: abs(u - v))
+        sol = _solve_with_halving(problem, path, float(v), solved[near], near)
         solved[float(v)] = sol
         return -sol.summary[key] if sol.converged else np.inf
 

@@ -36,8 +36,9 @@ BASE = _base()
 def _config(overrides: dict) -> Problem:
     cfg = copy.deepcopy(BASE)
     for path, value in overrides.items():
-        section, key = path.split(".")
-        cfg[section][key] = value
+        for one in path.split(","):  # tied fields, e.g. e = e_w
+            section, key = one.split(".")
+            cfg[section][key] = value
     if cfg["boundary"]["kind"] == "flat":
         cfg["boundary"] = {"kind": "flat", "restitution": cfg["boundary"]["restitution"]}
     return Problem.model_validate(cfg)

@@ -12,7 +12,6 @@ t-motion vs α), Fig 6.44 uses ξ_nt = 0 (its caption's 90° gives no motion), F
 """
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 
@@ -20,7 +19,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from granmodel.closures.velocity_distribution import marginal_distribution
-from granmodel.figures.chapter5 import BASE, SweepFigure, sweep_figures
+from granmodel.figures.chapter5 import SweepFigure, sweep_figures
+from granmodel.figures.chapter5 import _config as chapter5_config
 from granmodel.parameters.problem import Problem
 from granmodel.plotting import plot_profile_panels, plot_sweep, plt
 from granmodel.simulation import solve
@@ -52,13 +52,7 @@ ONE = {"": {}}
 
 
 def _config(overrides: dict) -> Problem:
-    cfg = copy.deepcopy(BASE)
-    cfg["closure"] = "anisotropic"
-    for path, value in overrides.items():
-        for one in path.split(","):
-            section, key = one.split(".")
-            cfg[section][key] = value
-    return Problem.model_validate(cfg)
+    return chapter5_config(overrides).replace("closure", "anisotropic")
 
 
 def _trio(n: int, swept: str, values, common: dict, label: str, unit: str = "") -> list:
