@@ -185,7 +185,8 @@ class AnisotropicSimulation(Simulation):
     def _compact_fields(self, summary: dict, profiles: dict) -> None:
         summary.update({k: 0.0 for k in SUMMARY_KEYS[6:] + VELOCITY_KEYS})
         z = profiles["z"]
-        for key in ("khat11", "khat22", "khat33", "k12", "k13", "k23", "dT_dz", "T_n", "T_t", "T_tau"):
+        for key in ("khat11", "khat22", "khat33", "k12", "k13", "k23", "dT_dz", "T_n", "T_t", "T_tau",
+                    "q_tt", "q_tautau", "q_nn", "q_ttau", "q_taun", "q_tn"):
             profiles[key] = np.zeros_like(z)
 
     def _boundary_residuals(self, out, X, r) -> dict:

@@ -206,6 +206,12 @@ class AnisotropicOutputs:
         out = {"z": self.height(zs), "m": self.m_t * (1.0 - np.exp(-zs))}
         out.update({k: f[k] for k in keys})
         out["T_sqrt"] = f["w"]
+        # the six fluxes q_ij = Q_3ij (4.19)-(4.24) in (t, τ, n) components, from [tr, q̂22, q̂33, q12, q23, q13]
+        fl = f["fluxes"]
+        tr = fl[:, 0]
+        q22, q33 = fl[:, 1] + tr / 3.0, fl[:, 2] + tr / 3.0
+        out.update({"q_tt": tr - q22 - q33, "q_tautau": q22, "q_nn": q33, "q_ttau": fl[:, 3], "q_taun": fl[:, 4],
+                    "q_tn": fl[:, 5]})
         return out
 
     def identities(self, profiles: dict) -> dict:
