@@ -2,7 +2,7 @@
 from granmodel.parameters.problem import Problem
 from granmodel.plotting import plot_profiles, plot_sweep
 from granmodel.simulation import solve
-from granmodel.sweep import sweep
+from granmodel.studies.sweep import sweep
 
 problem = Problem.model_validate({
     "closure": "isotropic",

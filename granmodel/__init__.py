@@ -1,11 +1,25 @@
 """granmodel: kinetic-theory models of vibrated granular beds over bumpy boundaries.
 
+The public API — the names users and plugins import, whatever the folders below are called:
+
     >>> from granmodel import Problem, solve, sweep
     >>> sol = solve(Problem.from_file("examples/fig5_1.yaml"))      # doctest: +SKIP
+    >>> sol.summary["T_sqrt_base"], sol.evaluate("nu", [0.0, 2.0])   # doctest: +SKIP
+
+``Problem`` (declarative inputs), ``solve`` / ``Simulation`` (the one pipeline), ``sweep`` /
+``maximise`` (studies), ``Solution`` (results), ``registry`` (models, closures, boundaries, radial
+distributions), ``Model`` (the base class of a model plugin), ``NewtonSolver`` (owned solver state),
+``CompiledCache`` (the explicit cache of compiled discretisations).
 """
+from granmodel import registry
+from granmodel.discretisation.cache import CompiledCache
+from granmodel.models.base import Model, ModelMismatchError
 from granmodel.parameters.problem import Problem
-from granmodel.simulation import Simulation, solve
-from granmodel.sweep import sweep
+from granmodel.simulation import NoSteadyStateError, Simulation, solve
+from granmodel.solution import Solution
+from granmodel.solvers.newton import NewtonSolver
+from granmodel.studies.sweep import maximise, sweep
 
 __version__ = "0.1.0"
-__all__ = ["Problem", "Simulation", "solve", "sweep", "__version__"]
+__all__ = ["CompiledCache", "Model", "ModelMismatchError", "NewtonSolver", "NoSteadyStateError", "Problem",
+           "Simulation", "Solution", "maximise", "registry", "solve", "sweep", "__version__"]

@@ -74,7 +74,7 @@ def _parse_values(text: str) -> list:
 
 def cmd_sweep(args) -> int:
     from granmodel.plotting import plot_sweep
-    from granmodel.sweep import sweep
+    from granmodel.studies.sweep import sweep
 
     result = sweep(_load(args.config), args.field, _parse_values(args.values), progress=not args.quiet)
     table = result.table()

@@ -9,7 +9,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT  # noqa: E402
+from granmodel.models.outputs import MASS_FRACTION_HEIGHT  # noqa: E402
 
 
 def _profile_axis(ax, solutions, labels, key, xlabel, z_max):

@@ -1,6 +1,6 @@
 """Plugin registries read from Python entry points (built-ins register the same way).
 
-Groups: ``granmodel.closures``, ``granmodel.boundaries``,
+Groups: ``granmodel.models``, ``granmodel.closures``, ``granmodel.boundaries``,
 ``granmodel.radial_distributions``.  Lookups are lazy; an unknown name raises
 :class:`UnknownPluginError` listing what is registered.
 """
@@ -52,6 +52,14 @@ class Registry(Mapping):
         return out
 
 
+models = Registry("granmodel.models", "model")
 closures = Registry("granmodel.closures", "closure")
 boundaries = Registry("granmodel.boundaries", "boundary kind")
 radial_distributions = Registry("granmodel.radial_distributions", "radial distribution")
+
+
+def model_name(problem) -> str:
+    """The model a problem runs: ``problem.model`` if set, else its closure's ``default_model``."""
+    if getattr(problem, "model", None):
+        return problem.model
+    return closures[problem.closure.name].default_model

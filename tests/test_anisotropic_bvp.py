@@ -10,6 +10,7 @@ from scipy.integrate import simpson
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
 from tests.conftest import FIG51
+from tests.helpers import least_second_moment
 
 
 def _problem(closure="anisotropic", **changes) -> Problem:
@@ -109,13 +110,32 @@ def test_anisotropic_close_to_isotropic_far_from_floor(normal):
 
 
 def test_local_state_feeds_velocity_distribution(normal):
+    """The local state handed to the velocity distributions (Figs 6.9-6.11) is the solved bed's at that height:
+    its T, K̂, ∇T, ν match the profiles, and the marginals' second moments are the profiles' T_n, T_t, T_τ."""
+    from scipy.interpolate import CubicSpline
+
+    from granmodel.closures.radial import LunSavage
     from granmodel.closures.velocity_distribution import marginal_distribution
 
-    ls = normal._outputs.local_state(3.0)
-    C = np.linspace(-8, 8, 4001) * np.sqrt(ls["T"])
-    P = marginal_distribution(C, 2, ls["T"], ls["Khat"], ls["gradT"], ls["G"], ls["e"])
-    assert simpson(P, x=C) == pytest.approx(1.0, rel=1e-6)
-    assert simpson(C**2 * P, x=C) == pytest.approx(ls["T"] + ls["Khat"][2, 2], rel=1e-6)  # ⟨C_n²⟩ = T_n
+    z0 = 3.0
+    ls = normal.local_state(z0)
+    prof = {k: float(CubicSpline(normal.profiles["z"], normal.profiles[k])(z0))
+            for k in ("T", "T_t", "T_tau", "T_n", "k12", "k13", "k23", "dT_dz", "nu")}
+    assert ls["T"] == pytest.approx(prof["T"], rel=1e-5)
+    assert ls["nu"] == pytest.approx(prof["nu"], rel=1e-5)
+    assert ls["gradT"][2] == pytest.approx(prof["dT_dz"], rel=1e-4)
+    assert ls["e"] == normal.problem.particles.restitution
+    assert ls["G"] == pytest.approx(float(LunSavage(normal.problem.closure.packing_limit).G(ls["nu"])), rel=1e-12)
+    np.testing.assert_allclose(ls["Khat"], ls["Khat"].T)
+    assert np.trace(ls["Khat"]) == pytest.approx(0.0, abs=1e-12 * ls["T"])
+    for (i, j), key in (((0, 1), "k12"), ((0, 2), "k13"), ((1, 2), "k23")):
+        assert ls["Khat"][i, j] == pytest.approx(prof[key], abs=1e-5 * ls["T"])
+    assert prof["T_n"] > 1.1 * prof["T_t"]  # normal vibration: the components differ, so an index slip shows
+    for i, key in enumerate(("T_t", "T_tau", "T_n")):
+        C = np.linspace(-8, 8, 4001) * np.sqrt(ls["T"])
+        P = marginal_distribution(C, i, ls["T"], ls["Khat"], ls["gradT"], ls["G"], ls["e"])
+        assert simpson(P, x=C) == pytest.approx(1.0, rel=1e-6)
+        assert simpson(C**2 * P, x=C) == pytest.approx(prof[key], rel=1e-5)  # ⟨C_i²⟩ = T + K̂_ii = T_i(z)
 
 
 @pytest.fixture(scope="module")
@@ -156,4 +176,4 @@ def test_non_realisable_second_moment_is_flagged(driven):
     strong = Simulation(driven.problem.replace("vibration.energy", 36.0)).solve()
     assert strong.converged and strong.summary["T_tau_base"] < 0.0
     assert any(f.startswith("non_realisable_second_moment") for f in strong.flags)
-    assert driven._outputs.least_second_moment()[0] > 0.0
+    assert least_second_moment(driven) > 0.0

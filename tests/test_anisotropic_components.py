@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from granmodel.closures.anisotropic import AnisotropicKhat, DenseLimit
 from granmodel.closures.radial import LunSavage
-from granmodel.models.anisotropic_components import FIELDS, balance, components
+from granmodel.models.anisotropic.components import FIELDS, balance, components
 
 SQ = sqrt(pi)
 CLOSURES = [AnisotropicKhat(LunSavage()), DenseLimit(LunSavage())]

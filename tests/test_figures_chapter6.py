@@ -1,6 +1,6 @@
 """The Chapter 6 figure specifications: complete, and every swept field and output exists."""
-from granmodel.anisotropic_simulation import SUMMARY_KEYS, VELOCITY_KEYS
 from granmodel.cli import main
+from granmodel import registry
 from granmodel.figures import chapter6
 
 SPECIAL = {"6.1", "6.3", "6.38"}  # velocity distributions; the optimum-θ maximisation
@@ -15,7 +15,7 @@ def test_every_theory_figure_of_chapter_6_is_specified_once():
 
 
 def test_every_sweep_field_and_output_exists():
-    keys = set(SUMMARY_KEYS) | set(VELOCITY_KEYS) | {"T_base", "T_top"}
+    keys = {o.name for o in registry.models["anisotropic"].summary_outputs}
     for fig in chapter6.SWEEPS:
         problem = chapter6._config(fig.common)
         assert problem.closure.name == "anisotropic"

@@ -55,7 +55,7 @@ def shoot(sim: Simulation, w_top: float):
 def floor_mismatch(sim, w_top):
     sol = shoot(sim, w_top)
     w0, q0 = sol.y[0, -1], sol.y[1, -1]
-    return q0 - float(sim.base_fn(w0, sim.p)[1]), sol
+    return q0 - float(sim.model.base_function()(w0, sim.p)[1]), sol
 
 
 @pytest.mark.slow

@@ -53,8 +53,8 @@ def test_profiles_monotone_temperature_and_vanishing_density_at_top():
     prof = sol.profiles
     assert np.all(np.diff(prof["z"]) > 0)
     assert np.all(np.diff(prof["T"]) < 0), "temperature decreases monotonically from the floor"
-    w, q, nu = sol._outputs.fields(np.array([1.0]))
-    assert nu[0] == 0.0 and q[0] == pytest.approx(0.0, abs=1e-12)
+    top = sol.evaluate_mass(("nu", "q"), np.array([1.0 - 1e-12]))  # just below the free surface x = 1
+    assert top["nu"][0] < 1e-9 and top["q"][0] == pytest.approx(0.0, abs=1e-10)
     assert prof["nu"][-1] < 0.05 * sol.summary["nu_max"]
 
 

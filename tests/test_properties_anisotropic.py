@@ -3,12 +3,13 @@
 Each example is warm-started from one base solution (square array Δ = .22, m_t = 5).
 """
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
-from tests.conftest import FIG51
+from tests.helpers import least_second_moment
+from tests.conftest import FIG51, solved_settings
 
 BASE = Problem.model_validate({**FIG51, "closure": "anisotropic"})
 angles = st.floats(5.0, 85.0)
@@ -29,7 +30,7 @@ def _solve(base, theta, phi, xi_nt, xi_nta, energy=4.0, e=0.9):
     return Simulation(p).solve(warm_start=base)
 
 
-@settings(max_examples=6, deadline=None)
+@solved_settings()
 @given(theta=angles, phi=st.floats(0, 90), xi_nt=phases, xi_nta=phases, energy=st.floats(1.0, 9.0),
        e=st.floats(0.7, 0.95))
 def test_identities_hold_for_random_problems(base, theta, phi, xi_nt, xi_nta, energy, e):
@@ -40,7 +41,7 @@ def test_identities_hold_for_random_problems(base, theta, phi, xi_nt, xi_nta, en
     assert ids["shear_stress"] < 1e-12  # S_nt = S_nτ = 0 at every height (Φ = 0)
     assert ids["energy_balance"] < 1e-7
     assert ids["mass_integral"] < 1e-5
-    assert sol._outputs.least_second_moment()[0] > 0.0 and sol.flags == []  # T I + K̂ positive definite
+    assert least_second_moment(sol) > 0.0 and sol.flags == []  # T I + K̂ positive definite
     s = sol.summary
     assert 0 < s["nu_base"] <= s["nu_max"] < 0.65 and s["T_top"] < s["T_base"]
 
@@ -49,7 +50,7 @@ def _scale(s):
     return max(abs(s["u_t_base"]), abs(s["u_tau_base"]), 1e-6)
 
 
-@settings(max_examples=5, deadline=None)
+@solved_settings()
 @given(theta=angles, phi=st.floats(0, 90), xi_nt=phases, xi_nta=phases)
 def test_phase_shift_by_180_reverses_all_motion(base, theta, phi, xi_nt, xi_nta):
     """ξ → ξ + 180° in both directions flips β_nt, β_nτ: every velocity reverses, temperatures stay."""
@@ -61,7 +62,7 @@ def test_phase_shift_by_180_reverses_all_motion(base, theta, phi, xi_nt, xi_nta)
         assert b[key] == pytest.approx(a[key], rel=1e-8)
 
 
-@settings(max_examples=5, deadline=None)
+@solved_settings()
 @given(theta=angles, phi=st.floats(0, 90), xi_nt=phases, xi_nta=phases)
 def test_swapping_t_and_tau_on_a_square_array_swaps_temperatures_and_motion(base, theta, phi, xi_nt, xi_nta):
     a = _solve(base, theta, phi, xi_nt, xi_nta).summary

@@ -2,7 +2,7 @@
 import numpy as np
 
 from granmodel.parameters.problem import Problem
-from granmodel.sweep import maximise, sweep
+from granmodel import maximise, sweep
 from tests.conftest import FIG51
 
 

@@ -68,10 +68,15 @@ class Boundary(ABC):
         return [np.eye(3)]
 
     @classmethod
-    def transfer_rates(cls, rule, nu_chi, T, beta, slip, e_w) -> transfer.TransferRates:
-        """M_i (3.29), F_ij (3.33), D_ij (3.34) for an isotropic Maxwellian flow (K̂ = 0).
+    def transfer_rates(cls, rule, nu_chi, T, beta, slip, e_w, Khat=None, velocity_gradient=None,
+                       contact_distance=1.0) -> transfer.TransferRates:
+        """M_i (3.29)–(3.32), F_ij (3.33), D_ij (3.34) at the wall: the one hook every model calls.
 
-        ``rule`` is (directions, weights), numeric or symbolic, so that one compiled
-        problem serves every geometry of the same boundary class.
+        For an isotropic Maxwellian flow without velocity gradient (Chapter 5) ``Khat`` and
+        ``velocity_gradient`` are None; a second-moment model (Chapters 4/6) passes the deviatoric
+        second moment K̂ and ∂u/∂x_3 at the wall with the contact distance σ̄, which enter M to first
+        order.  ``rule`` is (directions, weights), numeric or symbolic, so that one compiled problem
+        serves every geometry of the same boundary class.  A boundary with other collision dynamics
+        overrides this method (keeping the signature); every model then uses its rates.
         """
-        return transfer.transfer_rates(rule, nu_chi, T, beta, slip, e_w)
+        return transfer.transfer_rates(rule, nu_chi, T, beta, slip, e_w, Khat, velocity_gradient, contact_distance)

@@ -40,6 +40,7 @@ import casadi as ca
 import numpy as np
 
 from granmodel.geometry.quadrature import PAIRS, CollisionRule, RuleArrays
+from granmodel.layout import symmetric_from_pairs
 
 
 @dataclass
@@ -49,14 +50,6 @@ class TransferRates:
     M: object
     F: object
     D: object
-
-
-def _sym3(v6):
-    """3×3 symmetric matrix from its entries in PAIRS order."""
-    rows = [[None] * 3 for _ in range(3)]
-    for a, (i, j) in enumerate(PAIRS):
-        rows[i][j] = rows[j][i] = v6[a]
-    return ca.vertcat(*[ca.horzcat(*r) for r in rows])
 
 
 def _arrays(rule) -> RuleArrays:
@@ -73,7 +66,7 @@ def field_moments(rule, T, beta):
     b6 = ca.vertcat(*[beta[i, j] * (1.0 if i == j else 2.0) for i, j in PAIRS])
     s = ca.sqrt(T + ca.mtimes(r.monomials, b6))
     ws = r.weights * s
-    return _sym3(ca.mtimes(r.monomials.T, ws)), _sym3(ca.mtimes(r.monomials.T, ws * s**2))
+    return symmetric_from_pairs(ca.mtimes(r.monomials.T, ws)), symmetric_from_pairs(ca.mtimes(r.monomials.T, ws * s**2))
 
 
 def geometric_drive(rule, T, beta):
@@ -93,7 +86,7 @@ def normal_weighted_moment(rule, T, beta):
     r = _arrays(rule)
     b6 = ca.vertcat(*[beta[i, j] * (1.0 if i == j else 2.0) for i, j in PAIRS])
     s = ca.sqrt(T + ca.mtimes(r.monomials, b6))
-    return _sym3(ca.mtimes(r.monomials.T, r.weights * s * ca.sqrt(r.monomials[:, 2])))
+    return symmetric_from_pairs(ca.mtimes(r.monomials.T, r.weights * s * ca.sqrt(r.monomials[:, 2])))
 
 
 def momentum_rate(rule, nu_chi, T, beta, Khat, slip, du_dz, contact_distance, e_w):
@@ -106,11 +99,17 @@ def momentum_rate(rule, nu_chi, T, beta, Khat, slip, du_dz, contact_distance, e_
                                             - sqrt(2.0) * contact_distance * gradient)
 
 
-def transfer_rates(rule, nu_chi, T, beta, slip, e_w) -> TransferRates:
-    """M_i, F_ij, D_ij of (3.29), (3.33), (3.34) at the wall (see module docstring)."""
+def transfer_rates(rule, nu_chi, T, beta, slip, e_w, Khat=None, velocity_gradient=None,
+                   contact_distance=1.0) -> TransferRates:
+    """M_i, F_ij, D_ij of (3.29), (3.33), (3.34) at the wall (see module docstring); with ``Khat`` or
+    ``velocity_gradient`` given, M keeps its first-order K̂ and gradient terms (:func:`momentum_rate`)."""
     beta, v = _casadi(beta), _casadi(slip)
     S, S3 = field_moments(rule, T, beta)
-    M = (1 + e_w) / sqrt(pi) * nu_chi * (sqrt(pi) / 2 * geometric_drive(rule, T, beta) + sqrt(2.0) * ca.mtimes(S, v))
+    if Khat is None and velocity_gradient is None:
+        M = (1 + e_w) / sqrt(pi) * nu_chi * (sqrt(pi) / 2 * geometric_drive(rule, T, beta) + sqrt(2.0) * ca.mtimes(S, v))
+    else:
+        M = momentum_rate(rule, nu_chi, T, beta, ca.DM.zeros(3, 3) if Khat is None else Khat, v,
+                          ca.DM.zeros(3) if velocity_gradient is None else velocity_gradient, contact_distance, e_w)
     bS = ca.mtimes(beta, S)
     F = (1 + e_w) / sqrt(2 * pi) * nu_chi * (bS + bS.T)
     D = (1 + e_w) / sqrt(2 * pi) * nu_chi * (-(1 + e_w) * S3 + 2 * T * S + bS + bS.T)

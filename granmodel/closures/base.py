@@ -24,6 +24,8 @@ class Closure(ABC):
     """A closure built on a radial distribution (itself a plugin)."""
 
     name: ClassVar[str]
+    capabilities: ClassVar[frozenset] = frozenset()  # what models may rely on (Model.requires)
+    default_model: ClassVar[str]  # the model a problem with this closure runs unless it names one
 
     def __init__(self, radial: RadialDistribution):
         self.radial = radial
@@ -38,6 +40,9 @@ class IsotropicClosure(Closure):
 
     Tensor form: P_ij = p(ν, T) δ_ij, Q_kii = −κ(ν, T) ∂T/∂x_k, Γ_ii = γ(ν, T).
     """
+
+    capabilities = frozenset({"isotropic"})
+    default_model = "isotropic"
 
     # ``free`` = 1 − ν/ν_m, passed when known exactly (see RadialDistribution.g0)
     @abstractmethod
@@ -60,6 +65,9 @@ class SecondMomentClosure(Closure):
     ``granmodel.closures.tensor``.  Arguments are numpy arrays (or object arrays of
     CasADi scalars) in the conventions documented there.
     """
+
+    capabilities = frozenset({"second_moment"})
+    default_model = "anisotropic"
 
     @abstractmethod
     def alpha_beta(self, G, e):

@@ -19,7 +19,7 @@ import numpy as np
 from granmodel.parameters.problem import Problem, load_mapping
 from granmodel.plotting import plot_profiles, plot_sweep
 from granmodel.simulation import solve
-from granmodel.sweep import sweep
+from granmodel.studies.sweep import sweep
 
 
 def _base() -> dict:

@@ -3,7 +3,7 @@
 The base case is that of Figs 6.5–6.12: m_t = 5, e = e_w = .9, r = 1, E = 4, square
 array Δ = .22 (as a skew array, so α and Δ_α can be swept), closure 'anisotropic'.
 Driven flows (Figs 6.36 on) use ξ_nt = 0 and ξ_nτ = 90°.  Heights and "top" values
-follow granmodel.models.anisotropic_outputs (β: 99 % of m_t; top: ν = 1e-6).
+follow granmodel.models.anisotropic.outputs (β: 99 % of m_t; top: ν = 1e-6).
 
 Where captions and text disagree the text is followed (docs/reconstructions.md, "Chapter 6
 figures"): the captions of Figs 6.42 and 6.43 are swapped (6.42 is the τ-motion, 6.43 the
@@ -24,7 +24,7 @@ from granmodel.figures.chapter5 import _config as chapter5_config
 from granmodel.parameters.problem import Problem
 from granmodel.plotting import plot_profile_panels, plot_sweep, plt
 from granmodel.simulation import solve
-from granmodel.sweep import maximise
+from granmodel.studies.sweep import maximise
 
 DRIVEN = {"vibration.phase_nt_deg": 0.0}
 TAU_DRIVEN = {"vibration.theta_deg": 54.74, "vibration.phi_deg": 90.0, "vibration.phase_ntau_deg": 0.0}
@@ -152,7 +152,7 @@ def _distributions(out: Path, only) -> list:
     sol = solve(_config({"vibration.theta_deg": 0.0}))
     if not sol.converged:
         return ["6.1/6.3"]
-    ls = sol._outputs.local_state(3.0)
+    ls = sol.local_state(3.0)
     fig, axes = plt.subplots(1, 2, figsize=(7, 3.4))
     c = np.linspace(-4.0, 4.0, 401)
     for ax, (i, name) in zip(axes, ((2, "n"), (0, "t"))):

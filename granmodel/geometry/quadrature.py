@@ -28,8 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from granmodel.geometry.lattice import BumpLattice
+from granmodel.layout import SYMMETRIC_PAIRS
 
-PAIRS = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]  # symmetric 3×3 storage order
+PAIRS = list(SYMMETRIC_PAIRS)  # the one symmetric 3×3 storage order (granmodel.layout)
 
 
 @dataclass(frozen=True)

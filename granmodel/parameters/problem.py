@@ -40,6 +40,9 @@ class Problem(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
+    model: str | None = Field(None, description=(
+        "registered model (granmodel list); default: the closure's model (isotropic -> 'isotropic', "
+        "second-moment closures -> 'anisotropic')"))
     closure: ClosureSpec = ClosureSpec()
     particles: Particles
     boundary: SerializeAsAny[BoundaryParameters]
@@ -54,6 +57,13 @@ class Problem(BaseModel):
         registry.closures[spec.name]  # raises with the registered names
         registry.radial_distributions[spec.radial_distribution]
         return spec
+
+    @field_validator("model")
+    @classmethod
+    def _model_name(cls, value):
+        if value is not None:
+            registry.models[value]  # raises with the registered names
+        return value
 
     @field_validator("boundary", mode="before")
     @classmethod

@@ -7,9 +7,15 @@ Newton that factors the block-banded Jacobian once with SuperLU in its natural
 not converge, it falls back to a damped
 Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
 residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
+
+Solver state is owned: a :class:`NewtonSolver` holds its strategy (tolerance, iteration limit) and
+the chord factorisations it computed, one per discretisation.  Two simulations share factors only if
+they are handed the same solver (a sweep does this on purpose: each point starts from its
+neighbour's Jacobian); a fresh solver starts from none, so a solve never depends on unrelated runs.
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,39 +43,51 @@ def _norm(r: np.ndarray) -> float:
     return float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else np.inf
 
 
-def solve_newton(problem, x0: np.ndarray, p: np.ndarray, tolerance: float, max_iterations: int,
-                 fast: bool = True) -> NewtonResult:
-    """Solve the collocation system from ``x0`` (fast compiled Newton, then damped Newton)."""
-    if fast and getattr(problem, "fast_method", "casadi") == "chord":
-        res = chord_newton(problem, x0, p, tolerance, max_iterations)
-        if res.converged:
-            return res
-    elif fast:
-        rf = problem.rootfinder(tolerance, max_iterations)
-        x = np.asarray(rf(x0, p)).ravel()
-        stats = rf.stats()
-        res = _norm(_residual(problem, x, p))
-        if res <= tolerance:
-            return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-fast-newton")
-    return damped_newton(problem, x0, p, tolerance, max_iterations)
+class NewtonSolver:
+    """Newton strategy and the factorisations it owns (see the module docstring)."""
+
+    def __init__(self, tolerance: float, max_iterations: int):
+        self.tolerance, self.max_iterations = tolerance, max_iterations
+        self._factors = weakref.WeakKeyDictionary()  # discretisation -> SuperLU factors of its last chord solve
+
+    def forget(self) -> None:
+        """Drop every stored factorisation."""
+        self._factors.clear()
+
+    def solve(self, problem, x0: np.ndarray, p, fast: bool = True, max_iterations: int | None = None) -> NewtonResult:
+        """Solve the collocation system from ``x0`` (fast full-step Newton, then damped Newton)."""
+        its = self.max_iterations if max_iterations is None else max_iterations
+        if fast and problem.fast_method == "chord":
+            res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem))
+            if lu is not None:
+                self._factors[problem] = lu
+            if res.converged:
+                return res
+        elif fast:
+            rf = problem.rootfinder(self.tolerance, its)
+            x = np.asarray(rf(x0, p)).ravel()
+            stats = rf.stats()
+            res = _norm(_residual(problem, x, p))
+            if res <= self.tolerance:
+                return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-fast-newton")
+        return damped_newton(problem, x0, p, self.tolerance, its)
 
 
-def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float = 0.25) -> NewtonResult:
+def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25):
     """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``.
 
-    The first steps reuse the factors left on ``problem`` by its previous chord solve (in a
-    sweep: the Jacobian of the neighbouring point).  Any factors are safe: a step is taken
-    only if it lowers ‖R‖∞, stale factors are replaced as soon as one does not, and
-    convergence is judged on the residual alone.
+    The first steps reuse ``lu`` if given (in a sweep: the factors of the neighbouring point's
+    Jacobian).  Any factors are safe: a step is taken only if it lowers ‖R‖∞, stale factors are
+    replaced as soon as one does not, and convergence is judged on the residual alone.
+    Returns (result, the last factors, or None).
     """
     x = np.asarray(x0, float).copy()
     r = _residual(problem, x, p)
-    lu = getattr(problem, "chord_factors", None)
-    res, fresh, factorisations = _norm(r), False, 0
+    res, fresh, factorisations, last = _norm(r), False, 0, lu
     max_iterations = min(max_iterations, CHORD_MAX_ITERATIONS)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
-            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)")
+            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)"), last
         if not np.isfinite(res):
             break
         if lu is None:
@@ -78,7 +96,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float =
                 lu = spla.splu(J, permc_spec="NATURAL")
             except RuntimeError:
                 break
-            problem.chord_factors = lu
+            last = lu
             fresh, factorisations = True, factorisations + 1
         trial = x + lu.solve(-r)
         r_trial = _residual(problem, trial, p)
@@ -92,7 +110,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, contraction: float =
         if res_trial > contraction * res:
             lu = None
         x, r, res = trial, r_trial, res_trial
-    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence")
+    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence"), last
 
 
 def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:

@@ -5,19 +5,32 @@ import numpy as np
 from scipy.integrate import simpson
 from scipy.optimize import brentq
 
-MASS_FRACTION_HEIGHT = 0.99  # β: height below which 99 % of m_t lies (Fig 5.1 dots)
+from granmodel.models.outputs import (
+    COMMON_PROFILES,
+    COMMON_SUMMARY,
+    MASS_FRACTION_HEIGHT,
+    Outputs,
+    gauss_points,
+)
+
+__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "IsotropicOutputs"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
 _GL = np.polynomial.legendre.leggauss(16)
 
 
-class IsotropicOutputs:
+class IsotropicOutputs(Outputs):
     """Evaluate a collocation solution X of IsotropicFreeSurface at any mass fraction x."""
 
-    def __init__(self, model, compiled, X, p, base: dict):
-        self.model, self.compiled, self.X, self.p = model, compiled, X, p
-        self.m_t, self.e = float(p[0]), float(p[1])
-        self.base = base
-        self._interp = compiled.interpolant(X)
+    def __init__(self, model, compiled, X, p, setup):
+        super().__init__(model, compiled, X, p, setup)
+        w0 = float(model.from_states(compiled.unpack(X)["nodes"][0])[0])
+        u, q0, M, F, D = model.base_function()(w0, p)
+        self.base = {"u": np.asarray(u).ravel(), "q0": float(q0), "M": np.asarray(M).ravel(),
+                     "F": np.asarray(F), "D": np.asarray(D)}
+
+    @property
+    def coordinate_top(self) -> float:
+        return PROFILE_TOP
 
     def state(self, x):
         """w, q, ν, free fraction 1 − ν/ν_m and λ at mass fractions x (x < 1).
@@ -28,7 +41,7 @@ class IsotropicOutputs:
         x = np.asarray(x, float)
         y, a = self._interp(x)
         w, q = self.model.from_states(y)
-        lam = self.model.refine_logit(a[:, 0], self.m_t * (1.0 - x), w**2, self.e)
+        lam = self.model.refine_logit(self.model.algebraics.unpack(a)["logit_nu"], self.m_t * (1.0 - x), w**2, self.e)
         nu, free = self.model.packing(lam)
         return w, q, nu, free, lam
 
@@ -115,8 +128,8 @@ class IsotropicOutputs:
             "q_base": float(q[0]),
         }
 
-    def profiles(self) -> dict:
-        x = self._dense_x()
+    def profile_fields(self, x) -> dict:
+        x = np.asarray(x, float)
         w, q, nu = self.fields(x)
         u = np.asarray(self.base["u"]).ravel()
         return {
@@ -124,18 +137,41 @@ class IsotropicOutputs:
             "u_t": np.full_like(x, u[0]), "u_tau": np.full_like(x, u[1]),
         }
 
+    def profiles(self) -> dict:
+        return self.profile_fields(self._dense_x())
+
+    def local_state_at(self, x: float) -> dict:
+        """ν, G, T, K̂ = 0 and ∇T = (0, 0, dT/dz) at mass fraction x (dT/dz = −q/κ (5.6))."""
+        w, q, nu, free, _ = self.state(np.array([x]))
+        T = w**2
+        G = float(self.model.closure.radial.G(nu, free)[0])
+        dT_dz = -q / self.model.closure.conductivity(nu, T, self.e, free)
+        return {"nu": float(nu[0]), "G": G, "T": float(T[0]), "Khat": np.zeros((3, 3)),
+                "gradT": np.array([0.0, 0.0, float(dT_dz[0])]), "e": self.e}
+
+    def fields_at_mass(self, x, names) -> dict:
+        w, q, nu, free, _ = self.state(np.asarray(x, float))
+        u = self.base["u"]
+        all_ = {"T_sqrt": w, "T": w**2, "q": q, "nu": nu, "free": free, "u_t": np.full_like(w, u[0]),
+                "u_tau": np.full_like(w, u[1])}
+        return {k: all_[k] for k in names}
+
+    def warm_start_fields(self, x):
+        """(w, q) at mass fractions x."""
+        return self.fields(x)[:2]
+
+    def pack_onto(self, compiled) -> np.ndarray:
+        fine = self._interp
+        return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
+
     def identities(self, profiles: dict) -> dict:
         """Relative residuals of the conservation identities (should sit at solver/quadrature accuracy)."""
         w0, _, nu0 = self.fields(np.array([0.0]))
         p0 = float(self.model.closure.pressure(nu0, w0**2, self.e)[0])
         mass = simpson(profiles["nu"], x=profiles["z"])
-        g, wgl = _GL
-        mesh = self.compiled.mesh
-        a, b = mesh[:-1], mesh[1:]
-        nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
+        nodes, weights = gauss_points(self.compiled.mesh, 16)
         wn, _, nun, freen, _ = self.state(nodes)
         diss = self.m_t * self.model.closure.dissipation(nun, wn**2, self.e, freen) / nun
-        weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
         total_dissipation = -float(weights @ diss)
         q0 = float(self.fields(np.array([0.0]))[1][0])
         return {

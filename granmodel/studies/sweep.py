@@ -8,7 +8,8 @@ from tqdm.auto import tqdm
 
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
-from granmodel.solvers.solution import Solution
+from granmodel.solution import Solution
+from granmodel.solvers.newton import NewtonSolver
 
 
 @dataclass
@@ -50,19 +51,25 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
 
 
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
-                        depth: int = 0) -> Solution:
+                        solver: NewtonSolver, depth: int = 0) -> Solution:
     target = _start_discretisation(problem.replace(path, value), previous)
-    sol = Simulation(target).solve(warm_start=previous)
+    sol = Simulation(target, solver).solve(warm_start=previous)
     if sol.converged or previous is None or depth >= 4 or not isinstance(value, (int, float)):
         return sol
     middle = 0.5 * (previous_value + value)  # natural-parameter continuation: halve the step
-    mid = _solve_with_halving(problem, path, middle, previous, previous_value, depth + 1)
+    mid = _solve_with_halving(problem, path, middle, previous, previous_value, solver, depth + 1)
     if not mid.converged:
         return sol
-    return _solve_with_halving(problem, path, value, mid, middle, depth + 1)
+    return _solve_with_halving(problem, path, value, mid, middle, solver, depth + 1)
 
 
-def sweep(problem: Problem, path: str, values, progress: bool = True) -> SweepResult:
+def sweep_solver(problem: Problem) -> NewtonSolver:
+    """The one Newton solver of a sweep: its points share factorisations (each starts from its
+    neighbour's Jacobian), on purpose and visibly."""
+    return NewtonSolver(problem.solver.tolerance, problem.solver.max_iterations)
+
+
+def sweep(problem: Problem, path: str, values, progress: bool = True, solver: NewtonSolver | None = None) -> SweepResult:
     """Solve ``problem`` with the dotted field ``path`` set to each of ``values`` in turn.
 
     One compiled CasADi problem per mesh serves the whole sweep; each point starts from the
@@ -73,8 +80,9 @@ def sweep(problem: Problem, path: str, values, progress: bool = True) -> SweepRe
     values = list(values)
     result = SweepResult(path, values)
     previous, previous_value = None, None
+    solver = sweep_solver(problem) if solver is None else solver
     for value in tqdm(values, desc=path, disable=not progress, leave=False):
-        sol = _solve_with_halving(problem, path, value, previous, previous_value)
+        sol = _solve_with_halving(problem, path, value, previous, previous_value, solver)
         result.solutions.append(sol)
         if sol.converged and sol.state is not None:
             previous, previous_value = sol, value
@@ -106,7 +114,8 @@ def maximise(problem: Problem, path: str, key: str, low: float, high: float, gri
     from scipy.optimize import minimize_scalar
 
     values = list(np.linspace(low, high, grid))
-    coarse = sweep(problem, path, values, progress=False)
+    solver = sweep_solver(problem)
+    coarse = sweep(problem, path, values, progress=False, solver=solver)
     if coarse.failures:
         return Optimum(path, key, np.nan, np.nan, False, grid, message=f"failed at {path} = {coarse.failures}")
     objective = np.array([s.summary[key] for s in coarse.solutions])
@@ -118,7 +127,7 @@ def maximise(problem: Problem, path: str, key: str, low: float, high: float, gri
 
     def negative(v):
         near = min(solved, key=lambda u: abs(u - v))
-        sol = _solve_with_halving(problem, path, float(v), solved[near], near)
+        sol = _solve_with_halving(problem, path, float(v), solved[near], near, solver)
         solved[float(v)] = sol
         return -sol.summary[key] if sol.converged else np.inf
 

@@ -1,10 +1,11 @@
 """Gauss–Legendre collocation of a semi-explicit DAE boundary-value problem, built once in CasADi.
 
-A model supplies ``rhs(x, y, a, p)``, ``algebraic(x, y, a, p)`` and
-``boundary_residual(y(0), y(1), p[, a_base, a_top])`` → (base, top) residuals on a
-mesh [x_0, x_N] (default the mass mesh on [0, 1]).  A model with ``n_end_algebraic``
-> 0 also has algebraic unknowns at the two end nodes, constrained by
-``algebraic(x_end, y_end, a_end, p)`` and passed to ``boundary_residual``.  The discretisation has the
+A model (:class:`granmodel.models.base.Model`) supplies its named layouts (``states``,
+``algebraics``, ``end_algebraics``, ``parameters``), ``rhs(x, y, a, p)``, ``algebraic(x, y, a, p)``
+and ``boundary_residual(y(0), y(1), p, a_base, a_top)`` → named (base, top) residual blocks on its
+mesh [x_0, x_N].  A model with end algebraics has algebraic unknowns at the two end nodes too,
+constrained by ``algebraic(x_end, y_end, a_end, p)`` and passed to ``boundary_residual``.  The rows of
+every named boundary block are recorded in :attr:`CollocationProblem.residual_rows`.  The discretisation has the
 differential states at the mesh nodes and at d Legendre points per interval and
 the algebraic unknowns at the Legendre points only (never at the free surface
 x = 1, where ν = 0).  Unknowns and equations are interleaved interval by
@@ -35,39 +36,31 @@ def legendre_tableau(degree: int):
     return tau, C, D
 
 
-def mass_mesh(n_intervals: int, grading: float = 2.0) -> np.ndarray:
-    """Nodes x = 1 − (1 − s)^g on [0, 1], s uniform: geometric-like refinement toward the free surface.
-
-    The dense-to-dilute transition of a cold top occupies a mass fraction of order
-    T_top ν_m / m_t, so the last intervals must be small (width N^(−g)).
-    """
-    s = np.linspace(0.0, 1.0, n_intervals + 1)
-    return 1.0 - (1.0 - s) ** grading
-
-
 class CollocationProblem:
     """The discretised BVP R(X; p) = 0 with its exact sparse Jacobian."""
 
-    def __init__(self, model, n_intervals: int, degree: int, grading: float = 2.0, mesh=None):
+    def __init__(self, model, n_intervals: int, degree: int, mesh):
         t0 = time.perf_counter()
         self.model, self.n_intervals, self.degree = model, n_intervals, degree
-        self.mesh = mass_mesh(n_intervals, grading) if mesh is None else np.asarray(mesh, float)
+        self.mesh = np.asarray(mesh, float)
         if len(self.mesh) != n_intervals + 1 or np.any(np.diff(self.mesh) <= 0):
             raise ValueError("mesh must be increasing with n_intervals + 1 nodes")
-        self.n_end_algebraic = nb = getattr(model, "n_end_algebraic", 0)
+        self.n_states, self.n_algebraic = model.states.size, model.algebraics.size
+        self.n_end_algebraic = nb = model.end_algebraics.size
+        self.fast_method = model.fast_method
         self.tau, C, D = legendre_tableau(degree)
-        ns, na = model.n_states, model.n_algebraic
-        p = ca.SX.sym("p", model.layout.size)
+        ns, na = self.n_states, self.n_algebraic
+        p = ca.SX.sym("p", model.parameters.size)
         blocks, eqs = [], []
         y_start = ca.SX.sym("y0", ns)
         blocks.append(y_start)
         y_first = y_start
-        extra = []
+        a_base = a_top = None
         if nb:
             a_base = ca.SX.sym("a_base", nb)
             blocks.append(a_base)
-            extra = [a_base]
             eqs.append(model.algebraic(self.mesh[0], y_first, a_base, p))
+        base_at = len(eqs)
         eqs.append(None)  # base conditions go first; filled once y(1) exists
         for i in range(n_intervals):
             h = self.mesh[i + 1] - self.mesh[i]
@@ -90,11 +83,19 @@ class CollocationProblem:
         if nb:
             a_top = ca.SX.sym("a_top", nb)
             blocks.append(a_top)
-            extra.append(a_top)
             eqs.append(model.algebraic(self.mesh[-1], y_start, a_top, p))
-        base, top = model.boundary_residual(y_first, y_start, p, *extra)
-        eqs[1 if nb else 0] = base
-        eqs.append(top)
+        base, top = model.boundary_residual(y_first, y_start, p, a_base, a_top)
+        eqs[base_at] = ca.vertcat(*base.values())
+        eqs.append(ca.vertcat(*top.values()))
+        rows, start = {}, sum(e.shape[0] for e in eqs[:base_at])
+        for name, block in base.items():
+            rows[name] = slice(start, start + block.shape[0])
+            start += block.shape[0]
+        start = sum(e.shape[0] for e in eqs[:-1])
+        for name, block in top.items():
+            rows[name] = slice(start, start + block.shape[0])
+            start += block.shape[0]
+        self.residual_rows = rows  # name of a boundary block -> its rows of R
         X = ca.vertcat(*blocks)
         R = ca.vertcat(*eqs)
         self.n_unknowns = X.shape[0]
@@ -107,8 +108,12 @@ class CollocationProblem:
         self._csc_structure = (np.array(sparsity.row()), np.array(sparsity.colind()), J.shape)
         self.jacobian_nnz = J.nnz()
         self._X, self._R, self._p = X, R, p
-        self._rootfinder = None
+        self._rootfinders = {}
         self.build_time = time.perf_counter() - t0
+
+    def boundary_residuals(self, r: np.ndarray) -> dict:
+        """max |R| over the rows of each named boundary block."""
+        return {name: float(np.max(np.abs(r[rows]))) for name, rows in self.residual_rows.items()}
 
     def residual_and_jacobian(self, X, p):
         """R (numpy) and the Jacobian as scipy CSC (CasADi's column-compressed pattern, no conversion)."""
@@ -121,12 +126,11 @@ class CollocationProblem:
     # --- layout ------------------------------------------------------------------------
     @property
     def _stride(self) -> int:
-        return self.model.n_states + self.degree * (self.model.n_states + self.model.n_algebraic)
+        return self.n_states + self.degree * (self.n_states + self.n_algebraic)
 
     def unpack(self, X: np.ndarray) -> dict:
         """Node states (N+1, ns), collocation states (N, d, ns) and algebraics (N, d, na)."""
-        ns, na, d, N, nb = self.model.n_states, self.model.n_algebraic, self.degree, self.n_intervals, \
-            self.n_end_algebraic
+        ns, na, d, N, nb = self.n_states, self.n_algebraic, self.degree, self.n_intervals, self.n_end_algebraic
         X = np.asarray(X, float).ravel()
         ends = np.concatenate([X[ns:ns + nb], X[len(X) - nb:]])
         X = np.concatenate([X[:ns], X[ns + nb:len(X) - nb]])
@@ -139,7 +143,7 @@ class CollocationProblem:
     def pack(self, nodes: np.ndarray, states: np.ndarray, algebraic: np.ndarray,
              end_algebraic: np.ndarray | None = None) -> np.ndarray:
         """Inverse of :meth:`unpack`; ``end_algebraic`` (2, n_end_algebraic) at the base and top nodes."""
-        N, ns, nb = self.n_intervals, self.model.n_states, self.n_end_algebraic
+        N, ns, nb = self.n_intervals, self.n_states, self.n_end_algebraic
         inner = np.concatenate([states, algebraic], axis=2).reshape(N, -1)
         body = np.hstack([nodes[:-1], inner]).ravel()
         ends = np.zeros((2, 0)) if end_algebraic is None else np.asarray(end_algebraic, float).reshape(2, -1)
@@ -189,11 +193,13 @@ class CollocationProblem:
 
     # --- solves ------------------------------------------------------------------------
     def rootfinder(self, tolerance: float, max_iterations: int):
-        """CasADi's compiled full-step Newton with sparse QR ('fast_newton'): the fast path for warm starts."""
+        """CasADi's compiled full-step Newton with sparse QR ('fast_newton'): the fast path for warm starts.
+
+        Built once per (tolerance, max_iterations) and kept with the build: it is compiled code, it holds
+        no state between calls."""
         key = (tolerance, max_iterations)
-        if self._rootfinder is None or self._rootfinder[0] != key:
-            rf = ca.rootfinder("rf", "fast_newton", {"x": self._X, "p": self._p, "g": self._R}, {
+        if key not in self._rootfinders:
+            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", {"x": self._X, "p": self._p, "g": self._R}, {
                 "abstol": tolerance, "max_iter": max_iterations, "error_on_fail": False,
             })
-            self._rootfinder = (key, rf)
-        return self._rootfinder[1]
+        return self._rootfinders[key]

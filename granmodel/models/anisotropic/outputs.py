@@ -6,23 +6,60 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from granmodel.models.anisotropic_free_surface import khat_matrix
-from granmodel.models.isotropic_outputs import MASS_FRACTION_HEIGHT
+from granmodel.layout import deviator_from_pairs
+from granmodel.models.base import Output
+from granmodel.models.outputs import (
+    COMMON_PROFILES,
+    COMMON_SUMMARY,
+    FLUX,
+    MASS_FRACTION_HEIGHT,
+    TEMPERATURE,
+    TOP_VOLUME_FRACTION,
+    VELOCITY,
+    Outputs,
+    gauss_points,
+)
 
-TOP_VOLUME_FRACTION = 1e-6  # "top" values: where ν = 1e-6, the thesis's start of integration (Ch 5)
 _GL = np.polynomial.legendre.leggauss(12)
+KHAT = ("khat22", "khat33", "k12", "k13", "k23")  # K̂ components in DEVIATORIC_PAIRS order (the state a)
+FLUXES = ("q_tt", "q_tautau", "q_nn", "q_ttau", "q_tn", "q_taun")  # q_ij = Q_3ij in SYMMETRIC_PAIRS order
+
+SUMMARY = COMMON_SUMMARY + tuple(
+    Output(f"{name}_{where}", f"{long} at the {place}", TEMPERATURE)
+    for where, place in (("base", "floor"), ("top", "top"))
+    for name, long in (("T_n", "normal temperature K_nn"), ("T_t", "temperature K_tt along t"),
+                       ("T_tau", "temperature K_ττ along τ"))) + (
+    Output("u_t_base", "mean velocity along t at the floor", VELOCITY),
+    Output("u_t_top", "mean velocity along t at the top", VELOCITY),
+    Output("u_tau_base", "mean velocity along τ at the floor", VELOCITY),
+    Output("u_tau_top", "mean velocity along τ at the top", VELOCITY),
+    Output("mass_flow_t", "mass flow along t, ∫ν u_t dz", "ρ_p σ (σg)^½"),
+    Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz", "ρ_p σ (σg)^½"),
+    Output("nu_truncation", "volume fraction at the truncation ζ_top of the domain"),
+)
+PROFILES = COMMON_PROFILES + (
+    Output("T_n", "normal temperature K_nn", TEMPERATURE),
+    Output("T_t", "temperature K_tt along t", TEMPERATURE),
+    Output("T_tau", "temperature K_ττ along τ", TEMPERATURE),
+    Output("khat11", "deviatoric second moment K̂_tt", TEMPERATURE),
+    Output("khat22", "deviatoric second moment K̂_ττ", TEMPERATURE),
+    Output("khat33", "deviatoric second moment K̂_nn", TEMPERATURE),
+    Output("k12", "second moment K_tτ", TEMPERATURE),
+    Output("k13", "second moment K_tn", TEMPERATURE),
+    Output("k23", "second moment K_τn", TEMPERATURE),
+    Output("dT_dz", "temperature gradient dT/dz", "(σg)/σ"),
+) + tuple(Output(k, f"flux q_{k[2:]} = Q_n{k[2:]} of the second moment", FLUX) for k in FLUXES)
 
 
-class AnisotropicOutputs:
+class AnisotropicOutputs(Outputs):
     """Evaluate a collocation solution X of AnisotropicFreeSurface at any ζ = −ln(1 − m/m_t)."""
 
-    def __init__(self, model, compiled, X, p, e: float, m_t: float, inclination_rad: float):
-        self.model, self.compiled, self.X, self.p = model, compiled, X, p
-        self.e, self.m_t = e, m_t
-        self.cos_phi, self.sin_phi = np.cos(inclination_rad), np.sin(inclination_rad)
-        self._interp = compiled.interpolant(X)
+    def __init__(self, model, compiled, X, p, setup):
+        super().__init__(model, compiled, X, p, setup)
+        P = model.parameters.unpack(np.asarray(p, float).ravel())
+        self.cos_phi, self.sin_phi = float(P["cos_phi"]), float(P["sin_phi"])
         self._lp = np.asarray(model.local_parameters(ca.DM(p))).ravel()
-        self._ends = compiled.unpack(X)["end_algebraic"][:, 0]
+        self._ends = model.end_algebraics.unpack(compiled.unpack(X)["end_algebraic"])["logit_nu"]
         self.zeta_top = float(compiled.mesh[-1])
         self._cumulative_z = np.concatenate([[0.0], np.cumsum(self._segment_z(compiled.mesh[:-1], compiled.mesh[1:]))])
 
@@ -45,7 +82,7 @@ class AnisotropicOutputs:
         """States y (n, 14), λ (n,) at ζ (the end values of λ are unknowns of the solve)."""
         zeta = np.atleast_1d(np.asarray(zeta, float))
         y, a = self._interp(zeta)
-        lam = a[:, 0].copy()
+        lam = self.model.algebraics.unpack(a)["logit_nu"].copy()
         lam[zeta <= self.compiled.mesh[0]] = self._ends[0]
         lam[zeta >= self.zeta_top] = self._ends[1]
         inner = (zeta > self.compiled.mesh[0]) & (zeta < self.zeta_top)
@@ -60,24 +97,57 @@ class AnisotropicOutputs:
 
     def _fields(self, zeta, y, lam) -> dict:
         nu, free = self.model.packing(lam)
-        w = np.exp(y[:, 0])
+        Y = self.model.states.unpack(y)
+        w = np.exp(Y["ln_w"])
         T = w**2
-        k = {name: T * y[:, i] for i, name in enumerate(("khat22", "khat33", "k12", "k23", "k13"), start=1)}
+        k = {name: T * Y["a"][:, i] for i, name in enumerate(KHAT)}
         du, g, _, _ = self._local(zeta, y, lam)
-        q = (w * np.exp(-2.0 * zeta))[:, None] * y[:, 8:14]
-        out = {"nu": nu, "free": free, "w": w, "T": T, "u_t": y[:, 6], "u_tau": y[:, 7],
+        q = (w * np.exp(-2.0 * zeta))[:, None] * Y["f"]  # [tr, q̂22, q̂33, q12, q13, q23]
+        out = {"nu": nu, "free": free, "w": w, "T": T, "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
                "du_t_dz": du[:, 0], "du_tau_dz": du[:, 1], "dT_dz": 2.0 * w * g[:, 0], "q": q[:, 0],
                "fluxes": q, "khat11": -k["khat22"] - k["khat33"], **k}
         out["T_t"], out["T_tau"], out["T_n"] = T + out["khat11"], T + k["khat22"], T + k["khat33"]
+        tr = q[:, 0]
+        q22, q33 = q[:, 1] + tr / 3.0, q[:, 2] + tr / 3.0
+        out.update(zip(FLUXES, (tr - q22 - q33, q22, q33, q[:, 3], q[:, 4], q[:, 5])))
         return out
 
-    def local_state(self, z: float) -> dict:
-        """ν, G, T, K̂ (3×3), ∇T at height z: the inputs of the velocity distributions (2.88)–(2.90)."""
-        f = self.fields(np.array([self.zeta_at_height(z)]))
-        Khat = khat_matrix(*(f[n][0] for n in ("khat22", "khat33", "k12", "k23", "k13"))).astype(float)
+    def khat_matrix(self, f: dict, i: int) -> np.ndarray:
+        return deviator_from_pairs(*(f[n][i] for n in KHAT)).astype(float)
+
+    def local_state_at(self, zeta: float) -> dict:
+        """ν, G, T, K̂ (3×3), ∇T at ζ: the inputs of the velocity distributions (2.88)–(2.90)."""
+        f = self.fields(np.array([zeta]))
         G = float(self.model.closure.radial.G(f["nu"][0], f["free"][0]))
-        return {"nu": float(f["nu"][0]), "G": G, "T": float(f["T"][0]), "Khat": Khat,
+        return {"nu": float(f["nu"][0]), "G": G, "T": float(f["T"][0]), "Khat": self.khat_matrix(f, 0),
                 "gradT": np.array([0.0, 0.0, float(f["dT_dz"][0])]), "e": self.e}
+
+    def fields_at_mass(self, x, names) -> dict:
+        f = self.fields(-np.log1p(-np.asarray(x, float)))
+        f["T_sqrt"] = f["w"]
+        return {k: f[k] for k in names}
+
+    def warm_start_fields(self, zeta):
+        """(states, λ) at ζ; above this truncation the same states, dilute ν ∝ P_33 ∝ e^{−ζ}."""
+        y, lam = self.state(np.minimum(zeta, self.zeta_top))
+        return y, lam - np.maximum(zeta - self.zeta_top, 0.0)
+
+    def pack_onto(self, compiled) -> np.ndarray:
+        fine = self._interp
+
+        def profile(zeta):
+            y, a = fine(zeta)
+            return y, self.model.algebraics.unpack(a)["logit_nu"]
+
+        return self.model.pack_profile(compiled, profile)
+
+    @property
+    def coordinate_top(self) -> float:
+        return self.top_zeta()
+
+    def top_volume_fraction(self) -> float:
+        """ν at the truncation ζ_top."""
+        return float(self.model.packing(self.state(np.array([self.zeta_top]))[1])[0][0])
 
     # --- heights -------------------------------------------------------------------------
     def _h(self, zeta):
@@ -96,11 +166,6 @@ class AnisotropicOutputs:
         mesh = self.compiled.mesh
         i = np.clip(np.searchsorted(mesh, zeta, side="right") - 1, 0, len(mesh) - 2)
         return self._cumulative_z[i] + self._segment_z(mesh[i], zeta)
-
-    def zeta_at_height(self, z: float) -> float:
-        from scipy.optimize import brentq
-
-        return float(brentq(lambda s: float(self.height(s)[0]) - z, 0.0, self.zeta_top, xtol=1e-13))
 
     def _dense_zeta(self, per_interval: int = 8) -> np.ndarray:
         mesh = self.compiled.mesh
@@ -171,14 +236,10 @@ class AnisotropicOutputs:
 
     def mass_flow(self) -> np.ndarray:
         """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top."""
-        g, wgl = _GL
-        mesh = self.compiled.mesh
-        a, b = mesh[:-1], mesh[1:]
-        nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
-        weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
-        y = self._interp(nodes)[0]
-        tail = self._interp(np.array([self.zeta_top]))[0][0, 6:8] * np.exp(-self.zeta_top)
-        return self.m_t * ((weights * np.exp(-nodes)) @ y[:, 6:8] + tail)
+        nodes, weights = gauss_points(self.compiled.mesh, 12)
+        u = self.model.states.unpack(self._interp(nodes)[0])["u"]
+        tail = self.model.states.unpack(self._interp(np.array([self.zeta_top]))[0])["u"][0] * np.exp(-self.zeta_top)
+        return self.m_t * ((weights * np.exp(-nodes)) @ u + tail)
 
     # --- results -------------------------------------------------------------------------
     def summary(self) -> dict:
@@ -191,28 +252,30 @@ class AnisotropicOutputs:
         out = {"T_sqrt_base": f["w"][0], "T_sqrt_top": f["w"][1], "T_base": f["T"][0], "T_top": f["T"][1],
                "nu_base": f["nu"][0], "nu_max": f["nu"][2], "beta_d": heights[0], "beta": heights[1],
                "u_t": f["u_t"][0], "u_tau": f["u_tau"][0], "slip": np.hypot(f["u_t"][0], f["u_tau"][0]),
-               "q_base": f["q"][0], "mass_flow_t": flow[0], "mass_flow_tau": flow[1]}
+               "q_base": f["q"][0], "mass_flow_t": flow[0], "mass_flow_tau": flow[1],
+               "nu_truncation": self.top_volume_fraction()}
         for name in ("T_n", "T_t", "T_tau", "u_t", "u_tau"):
             out[f"{name}_base"], out[f"{name}_top"] = f[name][0], f[name][1]
         return {k: float(v) for k, v in out.items()}
 
-    def profiles(self) -> dict:
-        zs, y, lam, _ = self._dense
-        keep = zs <= self.top_zeta()
-        zs = zs[keep]
-        f = self._fields(zs, y[keep], lam[keep])
+    def profile_fields(self, zeta) -> dict:
+        zeta = np.atleast_1d(np.asarray(zeta, float))
+        return self._profile_fields(zeta, *self.state(zeta))
+
+    def _profile_fields(self, zs, y, lam) -> dict:
+        f = self._fields(zs, y, lam)
         keys = ("nu", "T", "T_n", "T_t", "T_tau", "khat11", "khat22", "khat33", "k12", "k13", "k23",
                 "u_t", "u_tau", "q", "dT_dz")
         out = {"z": self.height(zs), "m": self.m_t * (1.0 - np.exp(-zs))}
         out.update({k: f[k] for k in keys})
         out["T_sqrt"] = f["w"]
-        # the six fluxes q_ij = Q_3ij (4.19)-(4.24) in (t, τ, n) components, from [tr, q̂22, q̂33, q12, q23, q13]
-        fl = f["fluxes"]
-        tr = fl[:, 0]
-        q22, q33 = fl[:, 1] + tr / 3.0, fl[:, 2] + tr / 3.0
-        out.update({"q_tt": tr - q22 - q33, "q_tautau": q22, "q_nn": q33, "q_ttau": fl[:, 3], "q_taun": fl[:, 4],
-                    "q_tn": fl[:, 5]})
+        out.update({k: f[k] for k in FLUXES})
         return out
+
+    def profiles(self) -> dict:
+        zs, y, lam, _ = self._dense
+        keep = zs <= self.top_zeta()
+        return self._profile_fields(zs[keep], y[keep], lam[keep])
 
     def identities(self, profiles: dict) -> dict:
         """Relative residuals: P_nn(0) = m_t cos Φ, ∫ν dz = m, q_ii(0) = ∫ −(dq_ii/dz) dz, S = S(m)."""
@@ -220,23 +283,19 @@ class AnisotropicOutputs:
 
         closure, e = self.model.closure, self.e
         f0 = self.fields(np.array([0.0]))
-        Khat0 = khat_matrix(*(f0[n][0] for n in ("khat22", "khat33", "k12", "k23", "k13"))).astype(float)
+        Khat0 = self.khat_matrix(f0, 0)
         L0 = np.zeros((3, 3))
         L0[0, 2], L0[1, 2] = f0["du_t_dz"][0], f0["du_tau_dz"][0]
         P0 = closure.pressure_tensor(f0["nu"][0], f0["T"][0], Khat0, 0.5 * (L0 + L0.T), e, f0["free"][0])
         mass = simpson(profiles["nu"], x=profiles["z"])
-        g, wgl = _GL
-        mesh = self.compiled.mesh
-        a, b = mesh[:-1], mesh[1:]
-        nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
-        weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
+        nodes, weights = gauss_points(self.compiled.mesh, 12)
         y, lam = self.state(nodes)
         _, _, rates, h = self._local(nodes, y, lam)
         loss = -float((weights * h) @ rates[:, 0])
         shear = 0.0
         fz = self.fields(nodes[::5])
         for i, z in enumerate(nodes[::5]):
-            K = khat_matrix(*(fz[n][i] for n in ("khat22", "khat33", "k12", "k23", "k13"))).astype(float)
+            K = self.khat_matrix(fz, i)
             L = np.zeros((3, 3))
             L[0, 2], L[1, 2] = fz["du_t_dz"][i], fz["du_tau_dz"][i]
             P = closure.pressure_tensor(fz["nu"][i], fz["T"][i], K, 0.5 * (L + L.T), e, fz["free"][i])

@@ -14,13 +14,14 @@ import numpy as np
 
 from granmodel.closures import tensor
 from granmodel.closures.base import SecondMomentClosure
+from granmodel.layout import deviator_from_pairs
 
-FIELDS = ("nu", "w", "khat22", "khat33", "k12", "k23", "k13", "dut", "dutau",
-          "dw", "dkhat22", "dkhat33", "dk12", "dk23", "dk13")
+FIELDS = ("nu", "w", "khat22", "khat33", "k12", "k13", "k23", "dut", "dutau",
+          "dw", "dkhat22", "dkhat33", "dk12", "dk13", "dk23")
 
 
-def _khat(khat22, khat33, k12, k23, k13):
-    return np.array([[-khat22 - khat33, k12, k13], [k12, khat22, k23], [k13, k23, khat33]], dtype=object)
+def _khat(khat22, khat33, k12, k13, k23):
+    return deviator_from_pairs(khat22, khat33, k12, k13, k23)
 
 
 def components(closure: SecondMomentClosure, state: dict, e, free=None) -> dict:
@@ -29,11 +30,11 @@ def components(closure: SecondMomentClosure, state: dict, e, free=None) -> dict:
     nu, w = s["nu"], s["w"]
     T = w * w
     zero = 0.0 * w
-    Khat = _khat(s["khat22"], s["khat33"], s["k12"], s["k23"], s["k13"])
+    Khat = _khat(s["khat22"], s["khat33"], s["k12"], s["k13"], s["k23"])
     L = np.array([[zero, zero, s["dut"]], [zero, zero, s["dutau"]], [zero, zero, zero]], dtype=object)
     D = 0.5 * (L + L.T)
     gradT = np.array([zero, zero, 2.0 * w * s["dw"]], dtype=object)
-    dK = _khat(s["dkhat22"], s["dkhat33"], s["dk12"], s["dk23"], s["dk13"])
+    dK = _khat(s["dkhat22"], s["dkhat33"], s["dk12"], s["dk13"], s["dk23"])
     gradKhat = np.empty((3, 3, 3), dtype=object)
     gradKhat[:] = zero
     gradKhat[2] = dK

@@ -1,0 +1,51 @@
+"""The cache of compiled discretisations: an explicit object, shared on purpose.
+
+Building a model's collocation problem (CasADi graph, exact sparse Jacobian) costs 0.3–2 s; every
+input that is only a number (θ, E, m_t, e, e_w, spacings, r, …) is a CasADi parameter, so problems
+that differ only in numbers share one build.  A build holds no solver state (Newton's factors
+belong to :class:`granmodel.solvers.newton.NewtonSolver`), so sharing it cannot couple two runs.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+from granmodel import registry
+from granmodel.discretisation.collocation import CollocationProblem
+
+
+class CompiledCache:
+    """Least-recently-used store of (model, CollocationProblem) by structure."""
+
+    def __init__(self, max_size: int = 48):
+        self.max_size = max_size
+        self._store: OrderedDict = OrderedDict()
+        self.builds = 0
+
+    def __len__(self) -> int:
+        return len(self._store)
+
+    def clear(self) -> None:
+        self._store.clear()
+
+    def get(self, model_cls, problem, n_nodes: int, n_intervals: int | None = None):
+        """The model instance and compiled problem for ``problem``'s structure (built on first use)."""
+        spec, opts = problem.closure, problem.solver
+        n_intervals = opts.mesh_intervals if n_intervals is None else n_intervals
+        structure = model_cls.structure_of(problem)
+        key = (model_cls.name, spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind,
+               n_intervals, opts.degree, opts.mesh_grading, n_nodes, structure)
+        if key in self._store:
+            self._store.move_to_end(key)
+            return self._store[key]
+        radial = registry.radial_distributions[spec.radial_distribution](spec.packing_limit)
+        closure = registry.closures[spec.name](radial)
+        model = model_cls(closure, registry.boundaries[problem.boundary.kind], n_nodes, structure)
+        compiled = CollocationProblem(model, n_intervals, opts.degree, model.mesh(n_intervals, opts.mesh_grading))
+        self.builds += 1
+        self._store[key] = (model, compiled)
+        if len(self._store) > self.max_size:
+            self._store.popitem(last=False)
+        return model, compiled
+
+
+default_cache = CompiledCache()

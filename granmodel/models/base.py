@@ -1,0 +1,226 @@
+"""What a model is: the declaration the one simulation pipeline (:mod:`granmodel.simulation`) solves.
+
+A model is a semi-explicit DAE boundary-value problem on a 1-D coordinate plus everything the
+pipeline needs to solve it and to report on it.  It declares, by name (never by position):
+
+* ``states`` (differential fields), ``algebraics`` (algebraic fields at the collocation points) and
+  ``end_algebraics`` (algebraic unknowns at the two ends), each a :class:`~granmodel.layout.NamedLayout`;
+* ``parameters``: the layout of the numeric parameter vector of one compiled build;
+* ``coordinate``: the independent variable and its domain;
+* ``rhs``, ``algebraic`` and ``boundary_residual`` (named base and top blocks);
+* ``summary_outputs`` and ``profile_outputs``: every reported quantity with its long name and its
+  scale (granmodel is dimensionless: lengths in σ, velocities in (σg)^½, temperatures in σg);
+* what it needs of a closure (``requires``: closure capabilities, see
+  :attr:`granmodel.closures.base.Closure.capabilities`) and which problems it accepts;
+* an initial guess (it may solve another model through the public API), a warm start from a
+  previous solution, its degenerate limit (the compact unthermalised bed), flags, the error
+  measure between two meshes and, optionally, a refinement of its domain.
+
+Models register under the entry-point group ``granmodel.models``; ``Problem.model`` names one, or
+the closure's ``default_model`` is used.  Nothing in the pipeline depends on which model it runs.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from granmodel import registry
+from granmodel.boundaries.base import QuadratureOptions
+from granmodel.layout import NamedLayout
+
+if TYPE_CHECKING:  # the pipeline passes itself to the model's guess hooks
+    from granmodel.simulation import Simulation
+    from granmodel.solution import Solution
+    from granmodel.solvers.newton import NewtonResult
+
+
+class ModelMismatchError(ValueError):
+    """A problem that the chosen model cannot solve (closure capabilities, inputs outside its range)."""
+
+
+@dataclass(frozen=True)
+class Coordinate:
+    """The independent variable of a model's BVP."""
+
+    name: str
+    long_name: str
+    domain: str
+
+
+@dataclass(frozen=True)
+class Output:
+    """A reported quantity: key, long name and scale (the unit of the dimensionless number)."""
+
+    name: str
+    long_name: str
+    scale: str = "1"
+
+
+@dataclass(frozen=True)
+class ProblemSetup:
+    """The numbers of a :class:`~granmodel.parameters.problem.Problem` as every model sees them:
+    the boundary plugin instance, its collision rule, β = B/(σg) and the tangential projector."""
+
+    problem: object
+    boundary: object
+    rule: object
+    beta: np.ndarray
+    tangential_rank: int
+    projector: np.ndarray
+
+    @classmethod
+    def from_problem(cls, problem) -> "ProblemSetup":
+        boundary = registry.boundaries[problem.boundary.kind](problem.boundary)
+        rule = collision_rule(problem.boundary.kind, problem.boundary.model_dump_json(),
+                              problem.solver.quadrature.model_dump_json())
+        rank, projector = rule.tangential_rank()
+        return cls(problem, boundary, rule, problem.beta(), rank, projector)
+
+    @property
+    def n_nodes(self) -> int:
+        return compiled_rule_size(self.rule.size)
+
+    @property
+    def mass_holdup(self) -> float:
+        return self.problem.bed.mass_holdup
+
+    @property
+    def restitution(self) -> float:
+        return self.problem.particles.restitution
+
+    def energy_input_capacity(self) -> float:
+        """Σ W k·β·k: zero iff no collision can receive energy from the vibration (F_ii ≡ 0)."""
+        K, W = self.rule.directions, self.rule.weights
+        return float(W @ np.einsum("qi,ij,qj->q", K, self.beta, K))
+
+
+def compiled_rule_size(rule_size: int) -> int:
+    """Node count of the compiled problem: the rule's size rounded up to a multiple of 64.
+
+    Geometries whose rules fit the same size (e.g. every rectangular or every hexagonal cell at the
+    same quadrature resolution) share one CasADi build; padding nodes have zero weight.
+    """
+    return 64 * -(-rule_size // 64)
+
+
+_RULES: dict = {}
+
+
+def collision_rule(kind: str, boundary_json: str, quadrature_json: str):
+    """Collision rules depend only on the boundary geometry: cached (256 most recent) across sweeps."""
+    key = (kind, boundary_json, quadrature_json)
+    if key not in _RULES:
+        cls = registry.boundaries[kind]
+        boundary = cls(cls.Parameters.model_validate_json(boundary_json))
+        if len(_RULES) >= 256:
+            _RULES.pop(next(iter(_RULES)))
+        _RULES[key] = boundary.collision_rule(QuadratureOptions.model_validate_json(quadrature_json))
+    return _RULES[key]
+
+
+class Model(ABC):
+    """Base class of every free-surface model (see the module docstring for the contract)."""
+
+    name: ClassVar[str]
+    requires: ClassVar[frozenset] = frozenset()
+    coordinate: ClassVar[Coordinate]
+    states: ClassVar[NamedLayout]
+    algebraics: ClassVar[NamedLayout]
+    end_algebraics: ClassVar[NamedLayout] = NamedLayout([])
+    summary_outputs: ClassVar[tuple] = ()
+    profile_outputs: ClassVar[tuple] = ()
+    fast_method: ClassVar[str] = "casadi"  # warm-start Newton: CasADi 'fast_newton' or SuperLU 'chord'
+
+    def __init__(self, closure, boundary_cls, n_nodes: int, structure: tuple = ()):
+        self.closure, self.boundary_cls, self.n_nodes = closure, boundary_cls, n_nodes
+        self.structure = dict(structure)
+
+    # --- declaration -------------------------------------------------------------------------
+    @classmethod
+    def check_problem(cls, problem, closure_cls) -> None:
+        """Raise :class:`ModelMismatchError` if this model cannot solve ``problem``."""
+        missing = cls.requires - frozenset(getattr(closure_cls, "capabilities", ()))
+        if missing:
+            raise ModelMismatchError(
+                f"model '{cls.name}' needs a closure with {sorted(missing)}; closure '{problem.closure.name}' "
+                f"provides {sorted(getattr(closure_cls, 'capabilities', ()))}")
+
+    @classmethod
+    def structure_of(cls, problem) -> tuple:
+        """Hashable build options beyond mesh and rule size (e.g. a truncation depth): part of the cache key."""
+        return ()
+
+    @property
+    @abstractmethod
+    def parameters(self) -> NamedLayout:
+        """Layout of the numeric parameter vector of this build."""
+
+    @abstractmethod
+    def mesh(self, n_intervals: int, grading: float) -> np.ndarray:
+        """Mesh nodes of the coordinate for ``n_intervals`` intervals."""
+
+    @abstractmethod
+    def rhs(self, x, y, a, p):
+        """dy/dx at one collocation point (CasADi)."""
+
+    @abstractmethod
+    def algebraic(self, x, y, a, p):
+        """Algebraic residual at one point (CasADi)."""
+
+    @abstractmethod
+    def boundary_residual(self, y0, y1, p, a0=None, a1=None) -> tuple[dict, dict]:
+        """Named residual blocks at the base and at the top (CasADi)."""
+
+    @abstractmethod
+    def parameter_values(self, setup: ProblemSetup) -> np.ndarray:
+        """The parameter vector of ``setup`` (:attr:`parameters` layout)."""
+
+    @abstractmethod
+    def outputs(self, compiled, X, p, setup: ProblemSetup):
+        """The :class:`~granmodel.models.outputs.Outputs` of a discrete solution."""
+
+    @abstractmethod
+    def initial_guess(self, sim: "Simulation", mass_holdup: float | None = None) -> np.ndarray:
+        """Cold-start unknowns (for the bed of ``mass_holdup`` if given, for continuation)."""
+
+    @abstractmethod
+    def warm_state(self, sim: "Simulation", solution: "Solution"):
+        """Unknowns on ``sim``'s discretisation from a previous solution, or None if it cannot be used."""
+
+    # --- optional hooks (defaults suit a horizontal bed) -----------------------------------------
+    def degenerate(self, setup: ProblemSetup) -> str | None:
+        """Why the bed is compact and unthermalised (no energy input), or None."""
+        if setup.energy_input_capacity() <= 1e-14 * (1.0 + np.trace(setup.beta)):
+            return ("no energy input: the vibration has no component along any collision normal of this "
+                    "boundary (F_ii = 0)")
+        return None
+
+    def compact_profiles(self, setup: ProblemSetup, z: np.ndarray) -> tuple[dict, dict]:
+        """(extra summary keys, extra profiles) of the compact bed beyond the common ones."""
+        return {}, {}
+
+    def cold_start(self, sim: "Simulation") -> "NewtonResult | None":
+        """A model-specific cold solve, or None for: initial guess, damped Newton."""
+        return None
+
+    def fallback(self, sim: "Simulation") -> "NewtonResult | None":
+        """What to try when the direct cold solve fails (None: nothing): continuation in m_t from a shallow bed."""
+        return sim.mass_continuation()
+
+    def flags(self, out, setup: ProblemSetup) -> list:
+        return []
+
+    def boundary_diagnostics(self, out, setup: ProblemSetup) -> dict:
+        """Boundary-condition residuals that are not rows of the system (e.g. a slip solved in closed form)."""
+        return {}
+
+    @abstractmethod
+    def discretisation_error(self, summary: dict, other: dict, setup: ProblemSetup) -> float:
+        """Max relative change of the summary between this mesh and the half mesh."""
+
+    def refine_domain(self, solution: "Solution"):
+        """(Problem with a larger domain, why) if ``solution`` shows the domain was too small, else None."""
+        return None

@@ -1,0 +1,39 @@
+"""Pieces shared by models: the logit map of the volume fraction and the wall's parameter blocks."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from granmodel.geometry.quadrature import RuleArrays
+from granmodel.layout import pairs_of, symmetric_2d_from_pairs, symmetric_from_pairs
+
+
+def logit_packing(packing_limit: float, lam):
+    """ν = ν_m/(1 + e^{−λ}) and 1 − ν/ν_m = 1/(1 + e^{λ}) (CasADi or numpy, real or complex)."""
+    if isinstance(lam, (ca.SX, ca.MX)):
+        return packing_limit / (1.0 + ca.exp(-lam)), 1.0 / (1.0 + ca.exp(lam))
+    with np.errstate(over="ignore"):  # e^λ → ∞ gives the exact limits ν = ν_m, free = 0
+        return packing_limit / (1.0 + np.exp(-lam)), 1.0 / (1.0 + np.exp(lam))
+
+
+def wall_parameters(n_nodes: int) -> list:
+    """Parameter blocks of a wall (shared by models that use the boundary's collision rule):
+    e_w, β = B/(σg) (6, SYMMETRIC_PAIRS), the rule's monomials k_i k_j (N × 6, column-major), weights (N),
+    μ_i = Σ W k_i (3), I_ilm = Σ W k_i k_l k_m (3 × 9, column-major), the tangential projector Π (3)."""
+    n = n_nodes
+    return [("e_w", 1), ("beta", 6), ("monomials", 6 * n), ("weights", n), ("mu", 3), ("I3", 27), ("projector", 3)]
+
+
+def wall_values(setup, n_nodes: int) -> dict:
+    """Numeric values of :func:`wall_parameters` for a problem."""
+    arr = setup.rule.padded(n_nodes).arrays()
+    proj = setup.projector
+    return {"e_w": setup.boundary.restitution, "beta": pairs_of(setup.beta),
+            "monomials": arr.monomials.ravel(order="F"), "weights": arr.weights, "mu": arr.mu,
+            "I3": arr.I3.ravel(order="F"), "projector": [proj[0, 0], proj[1, 1], proj[0, 1]]}
+
+
+def wall_symbols(P: dict, n_nodes: int):
+    """(β 3×3, rule arrays, Π 2×2) from the unpacked symbolic parameters."""
+    rule = RuleArrays(ca.reshape(P["monomials"], n_nodes, 6), P["weights"], P["mu"], ca.reshape(P["I3"], 3, 9))
+    return symmetric_from_pairs(P["beta"]), rule, symmetric_2d_from_pairs(P["projector"])

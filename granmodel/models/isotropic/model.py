@@ -1,0 +1,244 @@
+"""Chapter 5: isotropic, nearly elastic bed over a vibrating boundary, exact free surface.
+
+In the mass coordinate m = ∫_0^z ν dz' (x = m/m_t ∈ [0, 1]) the normal momentum
+balance (5.1) integrates to P_nn = m_t − m with P_nn = 0 at the top (5.17), so the
+free surface sits exactly at x = 1 and the fields stay smooth up to it.  The
+unknowns are L = ln w (w = T^{1/2}) and Q = q/w, with q = Q_3ii the flux of tr K;
+ν is algebraic.  In a cold, compact region both w and q decay exponentially with
+depth in mass (rate √(3(1−e))/ν_m), so L and Q stay polynomial-friendly where w
+and q would span many decades.
+
+    algebraic   p(ν, w²) = m_t (1 − x)                     (5.1)–(5.3), (2.41)
+    dw/dx = −m_t q / (2 w ν κ(ν, w²))                       (5.6): q = −κ dT/dz
+    dq/dx =  m_t Γ_ii(ν, w²) / ν                            (5.4)–(5.5)
+    ⇒ dL/dx = (dw/dx)/w,  dQ/dx = (dq/dx)/w − Q dL/dx
+    base:   shear-free slip M_t = M_τ = 0 → (u_t, u_τ)      (5.11)–(5.12)
+            νχ from M_n = P_nn(0) = m_t                      (5.13)
+            ½ q(0) = M·v + F_ii − D_ii                       (3.3) (printed (5.14) corrected)
+    top:    q(1) = 0                                          (5.20)
+
+The base conditions are those of Chapter 3 with the boundary's collision rule
+(see granmodel.boundaries.transfer); the factors (1+e_w)(1+r)²/A* cancel between
+M and F, D once χ is eliminated, leaving
+
+    q(0) = √2 m_t [f − (1 − e_w) d] / B_n,
+    f = 2 Σ W s k·β·k,  d = Σ W s³,  B_n = Σ W k_n [√π/2 (T + k·β·k) − √2 s u·k]
+(computed through the tensor rates of granmodel.boundaries.transfer).
+"""
+from __future__ import annotations
+
+from math import pi, sqrt
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import brentq
+
+from granmodel.discretisation.meshes import mass_mesh
+from granmodel.layout import NamedLayout
+from granmodel.models.base import Coordinate, Model, ModelMismatchError
+from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
+from granmodel.models.isotropic.outputs import COMMON_PROFILES, COMMON_SUMMARY, IsotropicOutputs
+
+
+class IsotropicFreeSurface(Model):
+    """Chapter 5: isotropic nearly elastic bed, exact free surface in the mass coordinate."""
+
+    name = "isotropic"
+    requires = frozenset({"isotropic"})
+    coordinate = Coordinate("x", "mass fraction below, m/m_t", "[0, 1] (free surface at x = 1)")
+    states = NamedLayout([("ln_w", 1), ("q_over_w", 1)])  # L = ln T^½, Q = q/T^½
+    algebraics = NamedLayout([("logit_nu", 1)])  # λ = logit(ν/ν_m)
+    summary_outputs = COMMON_SUMMARY
+    profile_outputs = COMMON_PROFILES
+
+    @classmethod
+    def check_problem(cls, problem, closure_cls) -> None:
+        super().check_problem(problem, closure_cls)
+        if problem.bed.inclination_deg != 0.0:
+            raise ModelMismatchError(
+                f"bed.inclination_deg = {problem.bed.inclination_deg:g}: the isotropic model (Chapter 5) is for "
+                "horizontal floors (no shear stress); use closure 'anisotropic'")
+
+    @property
+    def parameters(self) -> NamedLayout:
+        return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes))
+
+    def parameter_values(self, setup) -> np.ndarray:
+        return self.parameters.pack(m_t=setup.mass_holdup, e=setup.restitution, **wall_values(setup, self.n_nodes))
+
+    def mesh(self, n_intervals: int, grading: float) -> np.ndarray:
+        return mass_mesh(n_intervals, grading)
+
+    # --- fields -------------------------------------------------------------------------
+    def packing(self, lam):
+        """ν = ν_m/(1 + e^{−λ}) ∈ (0, ν_m) for every real λ, and the free fraction
+        1 − ν/ν_m = 1/(1 + e^{λ}) computed without cancellation near close packing
+        (CasADi symbols or numpy arrays, real or complex)."""
+        return logit_packing(self.closure.packing_limit, lam)
+
+    def rhs(self, x, y, a, p):
+        P, Y = self.parameters.unpack(p), self.states.unpack(y)
+        m_t, e = P["m_t"], P["e"]
+        w = ca.exp(Y["ln_w"])
+        Q = Y["q_over_w"]
+        nu, free = self.packing(self.algebraics.unpack(a)["logit_nu"])
+        T = w**2
+        dL = -m_t * Q / (2.0 * w * nu * self.closure.conductivity(nu, T, e, free))  # (dw/dx)/w with q = Q w
+        dq_over_w = m_t * self.closure.dissipation(nu, T, e, free) / (nu * w)
+        return ca.vertcat(dL, dq_over_w - Q * dL)
+
+    def algebraic(self, x, y, a, p):
+        """log form of p(ν, T) = m_t(1 − x): well scaled down to the free surface."""
+        P = self.parameters.unpack(p)
+        nu, free = self.packing(self.algebraics.unpack(a)["logit_nu"])
+        T = ca.exp(2.0 * self.states.unpack(y)["ln_w"])
+        return ca.log(self.closure.pressure(nu, T, P["e"], free)) - ca.log(P["m_t"] * (1.0 - x))
+
+    # --- boundary -----------------------------------------------------------------------
+    def base_state(self, w0, p):
+        """Slip u (5.11)–(5.12), required q(0) and the rates at the base, for w(0) = w0."""
+        from granmodel.boundaries import transfer
+
+        P = self.parameters.unpack(p)
+        m_t, e_w = P["m_t"], P["e_w"]
+        beta, rule, proj = wall_symbols(P, self.n_nodes)
+        T0 = w0**2
+        # M_t = M_τ = 0 (5.11)–(5.12):  S_ab u_b = √π/(2√2) Σ W k_a (T + k·β·k),  a, b ∈ {t, τ}
+        S, _ = transfer.field_moments(rule, T0, beta)
+        J = S[0:2, 0:2]
+        rhs = sqrt(pi) / (2.0 * sqrt(2.0)) * transfer.geometric_drive(rule, T0, beta)[0:2]
+        J_reg = ca.mtimes(proj, ca.mtimes(J, proj)) + (ca.DM.eye(2) - proj)
+        u_tan = ca.solve(J_reg, ca.mtimes(proj, rhs))
+        u = ca.vertcat(u_tan, 0.0)
+        unit = self.boundary_cls.transfer_rates(rule, 1.0, T0, beta, -u, e_w)
+        nu_chi = m_t / unit.M[2]  # (5.13)
+        M, F, D = nu_chi * unit.M, nu_chi * unit.F, nu_chi * unit.D
+        energy = ca.dot(M, -u) + ca.trace(F) - ca.trace(D)  # (3.3)
+        return {"u": u, "q0": 2.0 * energy, "M": M, "F": F, "D": D, "nu_chi": nu_chi}
+
+    def base_function(self) -> ca.Function:
+        """(w(0), p) ↦ (u, q(0), M, F, D) at the base: built once per model instance."""
+        if "base" not in self._functions:
+            w0 = ca.SX.sym("w0")
+            p = ca.SX.sym("p", self.parameters.size)
+            base = self.base_state(w0, p)
+            self._functions["base"] = ca.Function("base", [w0, p], [base[k] for k in ("u", "q0", "M", "F", "D")])
+        return self._functions["base"]
+
+    def __init__(self, closure, boundary_cls, n_nodes: int, structure: tuple = ()):
+        super().__init__(closure, boundary_cls, n_nodes, structure)
+        self._functions = {}
+
+    def boundary_residual(self, y0, y1, p, a0=None, a1=None):
+        """Base: ½ q(0) = M·v + F_ii − D_ii (3.3), as Q(0) − q(0)/w(0); top: q(1) = 0 (5.20)."""
+        Y0, Y1 = self.states.unpack(y0), self.states.unpack(y1)
+        w0 = ca.exp(Y0["ln_w"])
+        return ({"energy_base": Y0["q_over_w"] - self.base_state(w0, p)["q0"] / w0},
+                {"flux_top": Y1["q_over_w"]})
+
+    def to_states(self, w, q) -> np.ndarray:
+        """State array (n, 2) from (w, q)."""
+        return self.states.stack(ln_w=np.log(w), q_over_w=q / w)
+
+    def from_states(self, y):
+        """(w, q) from a state array (..., 2)."""
+        Y = self.states.unpack(y)
+        w = np.exp(Y["ln_w"])
+        return w, Y["q_over_w"] * w
+
+    # --- numeric helpers (numpy) --------------------------------------------------------
+    def logit_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
+        """λ = logit(ν/ν_m) solving p(ν, T) = pressure > 0: bisection on λ ∈ [−800, 80] (vectorised)."""
+        pressure = np.asarray(pressure, float)
+        T = np.broadcast_to(np.asarray(T, float), pressure.shape)
+        lo = np.full(pressure.shape, -800.0)
+        hi = np.full(pressure.shape, 80.0)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            for _ in range(72):
+                mid = 0.5 * (lo + hi)
+                above = self.log_pressure(mid, T, e) > np.log(pressure)
+                hi = np.where(above, mid, hi)
+                lo = np.where(above, lo, mid)
+        return 0.5 * (lo + hi)
+
+    def log_pressure(self, lam, T, e):
+        """log p(ν(λ), T) for numpy λ (real or complex)."""
+        nu, free = self.packing(lam)
+        return np.log(self.closure.pressure(nu, T, e, free))
+
+    def refine_logit(self, lam: np.ndarray, pressure: np.ndarray, T: np.ndarray, e: float, steps: int = 4):
+        """Newton steps (complex-step derivative) on log p(ν(λ), T) = log pressure from a nearby λ."""
+        h = 1e-30
+        with np.errstate(over="ignore"):
+            for _ in range(steps):
+                val = self.log_pressure(lam + 1j * h, T, e)
+                lam = lam - (val.real - np.log(pressure)) / (val.imag / h)
+        return lam
+
+    def pack_profile(self, compiled, profile, m_t: float, e: float) -> np.ndarray:
+        """Collocation unknowns from ``profile(x) -> (w, q)`` (ν solved from P_nn = m_t(1 − x))."""
+        xn, xc = compiled.mesh, compiled.collocation_x()
+        nodes = self.to_states(*profile(xn))
+        wc, qc = profile(xc.ravel())
+        lam = self.logit_from_pressure(m_t * (1.0 - xc.ravel()), wc**2, e)
+        states = self.to_states(wc, qc).reshape(xc.shape + (self.states.size,))
+        return compiled.pack(nodes, states, lam.reshape(xc.shape + (1,)))
+
+    # --- pipeline hooks -----------------------------------------------------------------
+    def outputs(self, compiled, X, p, setup) -> IsotropicOutputs:
+        return IsotropicOutputs(self, compiled, X, p, setup)
+
+    def _dissipation_profile(self, x, w, m_t, e):
+        inside = x < 1.0
+        nu, free = self.packing(self.logit_from_pressure(m_t * (1.0 - x[inside]), w[inside] ** 2, e))
+        rate = np.zeros_like(x)
+        rate[inside] = -m_t * self.closure.dissipation(nu, w[inside] ** 2, e, free) / nu
+        return rate
+
+    def initial_guess(self, sim, mass_holdup: float | None = None) -> np.ndarray:
+        """Isothermal bed whose total dissipation matches the base supply; q from dq/dx."""
+        m_t = sim.problem.bed.mass_holdup if mass_holdup is None else mass_holdup
+        e = sim.problem.particles.restitution
+        p = sim.parameters_with(m_t=m_t)
+        base = self.base_function()
+        xs = 1.0 - np.linspace(0.0, 1.0, 401) ** 2  # fine near the free surface
+        xs = xs[::-1]
+
+        def mismatch(logw):
+            w = np.exp(logw)
+            rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t, e)
+            supply = float(base(w, p)[1])
+            return np.log(max(supply, 1e-300)) - np.log(max(np.trapezoid(rate, xs), 1e-300))
+
+        grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
+        vals = np.array([mismatch(g) for g in grid])
+        sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
+        logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
+        w = np.exp(logw)
+        rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t, e)
+        q_of_x = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(xs))])
+        q_of_x = q_of_x[-1] - q_of_x
+        return self.pack_profile(sim.compiled, lambda x: (np.full_like(x, w), np.interp(x, xs, q_of_x)), m_t, e)
+
+    def warm_state(self, sim, solution):
+        """The previous unknowns as they are on the same mesh, else its (w, q) interpolated."""
+        d = solution.discrete
+        if d is None or d.model != self.name:
+            return None
+        if len(d.unknowns) == sim.compiled.n_unknowns and np.array_equal(d.mesh, sim.compiled.mesh):
+            return d.unknowns
+        return self.pack_profile(sim.compiled, solution.warm_start_fields, sim.problem.bed.mass_holdup,
+                                 sim.problem.particles.restitution)
+
+    def boundary_diagnostics(self, out, setup) -> dict:
+        M = out.base["M"]
+        return {"slip_t": abs(float(M[0])) / setup.mass_holdup,  # M_t = S_nt = 0
+                "slip_tau": abs(float(M[1])) / setup.mass_holdup}
+
+    def discretisation_error(self, summary: dict, other: dict, setup) -> float:
+        """Max relative change of the summary; velocities relative to the largest slip component."""
+        keys = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau"]
+        scale = max(abs(summary["u_t"]), abs(summary["u_tau"]), 1e-9 * summary["T_sqrt_base"])
+        errs = [abs(summary[k] - other[k]) / (scale if k.startswith("u_") else max(abs(summary[k]), 1e-12))
+                for k in keys]
+        return float(max(errs))

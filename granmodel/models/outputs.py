@@ -1,0 +1,120 @@
+"""What every model's evaluator offers the :class:`~granmodel.solution.Solution` (shared code).
+
+A model's ``outputs(compiled, X, p, setup)`` returns an :class:`Outputs`: summary, profiles,
+identities, any profile field at any height, the local state at a height, and the pieces the
+pipeline needs (warm-start fields, re-packing onto another mesh for the error estimate).
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+from scipy.optimize import brentq
+
+from granmodel.models.base import Output
+
+MASS_FRACTION_HEIGHT = 0.99  # β: height below which 99 % of m_t lies (Fig 5.1 dots)
+TOP_VOLUME_FRACTION = 1e-6  # "top" values where the bed is a continuum no longer: ν = 1e-6 (Ch 5)
+
+SIGMA, VELOCITY, TEMPERATURE, FLUX = "σ", "(σg)^½", "σg", "ρ_p (σg)^{3/2}"
+COMMON_SUMMARY = (
+    Output("T_sqrt_base", "square root of the granular temperature at the floor", VELOCITY),
+    Output("T_sqrt_top", "square root of the granular temperature at the top", VELOCITY),
+    Output("T_base", "granular temperature at the floor", TEMPERATURE),
+    Output("T_top", "granular temperature at the top", TEMPERATURE),
+    Output("nu_base", "volume fraction at the floor"),
+    Output("nu_max", "largest volume fraction"),
+    Output("beta_d", "height of the densest layer", SIGMA),
+    Output("beta", f"height below which {MASS_FRACTION_HEIGHT:.0%} of the mass lies", SIGMA),
+    Output("u_t", "mean velocity along t at the floor (the slip)", VELOCITY),
+    Output("u_tau", "mean velocity along τ at the floor", VELOCITY),
+    Output("slip", "magnitude of the slip", VELOCITY),
+    Output("slip_direction_deg", "direction of the slip from t toward τ", "degree"),
+    Output("q_base", "energy flux q = Q_3ii into the bed at the floor", FLUX),
+)
+COMMON_PROFILES = (
+    Output("z", "height above the floor", SIGMA),
+    Output("m", "mass per unit area below z", "ρ_p σ"),
+    Output("nu", "volume fraction"),
+    Output("T", "granular temperature", TEMPERATURE),
+    Output("T_sqrt", "square root of the granular temperature", VELOCITY),
+    Output("q", "flux of tr K, q = Q_3ii", FLUX),
+    Output("u_t", "mean velocity along t", VELOCITY),
+    Output("u_tau", "mean velocity along τ", VELOCITY),
+)
+
+
+def gauss_points(mesh: np.ndarray, order: int):
+    """Gauss–Legendre nodes and weights of ``order`` points on every mesh interval (ravelled)."""
+    g, wgl = np.polynomial.legendre.leggauss(order)
+    a, b = mesh[:-1], mesh[1:]
+    nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
+    weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()
+    return nodes, weights
+
+
+class Outputs(ABC):
+    """Evaluate a collocation solution X of a model at any value of its coordinate or height."""
+
+    def __init__(self, model, compiled, X, p, setup):
+        self.model, self.compiled, self.X, self.p, self.setup = model, compiled, X, p, setup
+        self.m_t, self.e = float(setup.mass_holdup), float(setup.restitution)
+        self._interp = compiled.interpolant(X)
+
+    @property
+    @abstractmethod
+    def coordinate_top(self) -> float:
+        """Largest coordinate value at which heights are finite (profiles end there)."""
+
+    @abstractmethod
+    def height(self, c) -> np.ndarray:
+        """z at coordinate values c."""
+
+    @abstractmethod
+    def profile_fields(self, c) -> dict:
+        """Every profile field (the keys of :meth:`profiles`) at coordinate values c."""
+
+    @abstractmethod
+    def summary(self) -> dict: ...
+
+    @abstractmethod
+    def profiles(self) -> dict: ...
+
+    @abstractmethod
+    def identities(self, profiles: dict) -> dict: ...
+
+    @abstractmethod
+    def local_state_at(self, c: float) -> dict:
+        """ν, G, T, K̂ (3×3), ∇T, e at coordinate value c."""
+
+    @abstractmethod
+    def fields_at_mass(self, x, names) -> dict:
+        """Fields ``names`` at mass fractions x < 1 (no heights: cheap)."""
+
+    @abstractmethod
+    def warm_start_fields(self, c):
+        """The fields a model of the same kind warm-starts from, at coordinate values c."""
+
+    @abstractmethod
+    def pack_onto(self, compiled) -> np.ndarray:
+        """This solution as unknowns of another discretisation of the same model."""
+
+    # --- shared ---------------------------------------------------------------------------------
+    def coordinate_at_height(self, z: float) -> float:
+        lo, hi = float(self.compiled.mesh[0]), float(self.coordinate_top)
+        top = float(self.height(np.array([hi]))[0])
+        if not 0.0 <= z <= top:
+            raise ValueError(f"height z = {z:g} outside the solved bed [0, {top:.6g}]")
+        if z == 0.0:
+            return lo
+        return float(brentq(lambda c: float(self.height(np.array([c]))[0]) - z, lo, hi, xtol=1e-14))
+
+    def evaluate(self, name: str, z: np.ndarray) -> np.ndarray:
+        c = np.array([self.coordinate_at_height(float(v)) for v in np.ravel(z)])
+        fields = self.profile_fields(c)
+        if name not in fields:
+            raise KeyError(f"no profile field '{name}'; fields: {', '.join(fields)}")
+        return np.asarray(fields[name]).reshape(np.shape(z))
+
+    def local_state(self, z: float) -> dict:
+        return self.local_state_at(self.coordinate_at_height(z))
