@@ -57,11 +57,12 @@ BBASE = "granmodel/boundaries/base.py"
 LATTICE = "granmodel/geometry/lattice.py"
 QUAD = "granmodel/geometry/quadrature.py"
 VIB = "granmodel/parameters/vibration.py"
-ISO_MODEL = "granmodel/models/isotropic_free_surface.py"
-ANISO_MODEL = "granmodel/models/anisotropic_free_surface.py"
-COMPONENTS = "granmodel/models/anisotropic_components.py"
-ISO_OUT = "granmodel/models/isotropic_outputs.py"
-ANISO_OUT = "granmodel/models/anisotropic_outputs.py"
+ISO_MODEL = "granmodel/models/isotropic/model.py"
+ANISO_MODEL = "granmodel/models/anisotropic/model.py"
+COMPONENTS = "granmodel/models/anisotropic/components.py"
+OUT = "granmodel/models/outputs.py"
+ISO_OUT = "granmodel/models/isotropic/outputs.py"
+ANISO_OUT = "granmodel/models/anisotropic/outputs.py"
 
 MUTATIONS = [
     # --- tensor core (Chapter 2) ---
@@ -243,17 +244,17 @@ MUTATIONS = [
      "dq_over_w = m_t * self.closure.dissipation(nu, T, e, free) / nu",
      "dropped-term", "(5.4): dq/dx divided by w missing in the Q = q/w equation"),
     ("aniso-slip-work-dropped", ANISO_MODEL,
-     "half_q = 0.5 * (ca.mtimes(M, v.T) + ca.mtimes(v, M.T)) + lowest.F - lowest.D",
-     "half_q = lowest.F - lowest.D",
+     "half_q = 0.5 * (ca.mtimes(M, v.T) + ca.mtimes(v, M.T)) + nu_chi * (unit.F - unit.D)",
+     "half_q = nu_chi * (unit.F - unit.D)",
      "dropped-term", "anisotropic wall balance (3.2): slip work 1/2(Mv + vM) dropped"),
     ("aniso-q-factor2", ANISO_MODEL,
-     "tensor_to_vector(2.0 * half_q)", "tensor_to_vector(half_q)",
+     "trace_and_deviator(2.0 * half_q)", "trace_and_deviator(half_q)",
      "factor", "anisotropic wall balance: q instead of 1/2 q (printed (4.35)-(4.40))"),
     ("aniso-slip-sign", ANISO_MODEL,
-     "v = -ca.vertcat(y0[6], y0[7], 0.0)", "v = ca.vertcat(y0[6], y0[7], 0.0)",
+     'v = -ca.vertcat(Y["u"], 0.0)', 'v = ca.vertcat(Y["u"], 0.0)',
      "sign", "anisotropic wall slip v = U - u -> u - U"),
     ("aniso-nuchi-cosphi", ANISO_MODEL,
-     "nu_chi = m_t * cos_phi / unit_M[2]", "nu_chi = m_t / unit_M[2]",
+     'nu_chi = P["m_t"] * P["cos_phi"] / unit.M[2]', 'nu_chi = P["m_t"] / unit.M[2]',
      "dropped-term", "(4.30): M_n = m_t instead of m_t cos(Phi) on an inclined bed"),
     ("aniso-shear-sign", ANISO_MODEL,
      "target = ca.vertcat(-sin_phi * m_t * eps, 0.0)", "target = ca.vertcat(sin_phi * m_t * eps, 0.0)",
@@ -264,7 +265,7 @@ MUTATIONS = [
     ("components-production-index", COMPONENTS,
      '"production": -(P @ L.T) - (L @ P.T) + Gamma', '"production": -(P @ L) - (L.T @ P.T) + Gamma',
      "index", "balance (2.18): P L^T + L P^T -> P L + L^T P^T"),
-    ("out-beta-99pc", ISO_OUT,
+    ("out-beta-99pc", OUT,
      "MASS_FRACTION_HEIGHT = 0.99", "MASS_FRACTION_HEIGHT = 0.95",
      "factor", "beta: height of 99 % of the mass -> 95 %"),
     ("out-iso-height-G", ISO_OUT,
@@ -276,7 +277,7 @@ MUTATIONS = [
      'out["T_t"], out["T_tau"], out["T_n"] = T + k["khat22"], T + out["khat11"], T + k["khat33"]',
      "swap", "anisotropic outputs: T_t and T_tau swapped"),
     ("out-aniso-qtt", ANISO_OUT,
-     '"q_tt": tr - q22 - q33', '"q_tt": tr - q22',
+     "(tr - q22 - q33, q22, q33,", "(tr - q22, q22, q33,",
      "dropped-term", "anisotropic profiles: q_tt = tr q - q_tautau - q_nn loses q_nn"),
 ]
 
