@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from granmodel.closures import tensor
 from granmodel.closures.isotropic import IsotropicJR85
 from granmodel.closures.radial import LunSavage
 
@@ -32,9 +33,25 @@ def printed_M(G, e):  # (2.48)
 
 
 @given(G=st.floats(1e-3, 1e3), e=st.floats(0.55, 1.0))
-def test_energy_flux_coefficient_is_trace_of_Q(G, e):
-    """Contracting (2.34) over j = k gives Q_ikk = −μ(3α + 2β)∂T/∂x_i; (2.47) says 5μM: so 3α + 2β = 5M."""
-    assert 3 * printed_alpha(G, e) + 2 * printed_beta(G, e) == pytest.approx(5 * printed_M(G, e), rel=1e-12)
+def test_flux_coefficients_are_the_printed_2_35_2_36_2_48(G, e):
+    """granmodel's α, β, M (written without dividing by 2e − 1) equal the printed (2.35), (2.36), (2.48)."""
+    assert tensor.alpha_coefficient(G, e) == pytest.approx(printed_alpha(G, e), rel=1e-12)
+    assert tensor.beta_coefficient(G, e) == pytest.approx(printed_beta(G, e), rel=1e-12)
+    assert tensor.M_coefficient(G, e) == pytest.approx(printed_M(G, e), rel=1e-12)
+
+
+@given(nu=nus, T=temps, e=st.floats(0.3, 1.0), grad=st.lists(st.floats(-5, 5), min_size=3, max_size=3))
+def test_energy_flux_coefficient_is_trace_of_Q(nu, T, e, grad):
+    """Contracting granmodel's Q_ijk (2.34) over j = k at K̂ = 0 gives −μ(3α + 2β)∂T/∂x_i, and (2.47)
+    says 5μM: the code's conductivity, its Q and its M must agree (3α + 2β = 5M)."""
+    G, gradT = float(closure.radial.G(nu)), np.array(grad)
+    mu = 4 * (1 + e) * nu * G * sqrt(T) / (5 * sqrt(pi))
+    a, b = tensor.alpha_coefficient(G, e), tensor.beta_coefficient(G, e)
+    assert 3 * a + 2 * b == pytest.approx(5 * tensor.M_coefficient(G, e), rel=1e-12)
+    Q = tensor.flux_of_second_moment(nu, G, T, gradT, np.zeros((3, 3, 3)), e, a, b)
+    np.testing.assert_allclose(np.einsum("ikk->i", Q), -5 * mu * tensor.M_coefficient(G, e) * gradT,
+                               rtol=1e-10, atol=1e-12 * mu * (1 + np.abs(gradT).max()))
+    assert tensor.isotropic_conductivity(nu, G, T, e) == pytest.approx(5 * mu * tensor.M_coefficient(G, e), rel=1e-12)
 
 
 @given(nu=nus)

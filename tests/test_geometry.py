@@ -9,6 +9,13 @@ they can be compared with the Voronoi cell.  Findings are summarised in
 ``docs/geometry-check.md``.
 
 Lengths are in bump diameters d, r = sigma/d and R = (1 + r)/2.
+
+The Hypothesis properties (``FAST``) are randomised: each session draws new cases with a seed
+printed in the pytest header ("hypothesis seed N") and again after a failure.  Replay a session
+with ``pytest tests/test_geometry.py --hypothesis-seed=N``; a failing case is also stored in the
+Hypothesis example database (``.hypothesis/``) and tried first on the next run.  The number of
+cases follows the Hypothesis profile (tests/conftest.py: 20 by default, 300 with ``deep``); the
+``@example`` cases always run.
 """
 from __future__ import annotations
 
@@ -18,14 +25,16 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import assume, example, given, settings
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 from scipy.optimize import fsolve
 
+from granmodel.boundaries.builtin import reach
 from granmodel.geometry.lattice import BumpLattice, gauss_reduce, no_touch_radius, ridge_geometry
 from granmodel.geometry.quadrature import flat_rule, lattice_rule, ridge_rule
+from tests.conftest import unit_settings
 
-FAST = settings(max_examples=25, deadline=None, derandomize=True, database=None)
+FAST = unit_settings()  # the profile's budget; random, seed recorded (module docstring)
 
 angles_deg = st.floats(2.0, 90.0)
 spacings = st.floats(-0.9, 1.0)
@@ -519,6 +528,20 @@ def test_literal_reading_of_312_fails_for_square_array():
     assert math.degrees(bracket.beta) == pytest.approx(90.0)
     y = thesis_transform(alpha, 0.22, 0.22, corrected=False, literal_312=True)
     assert math.degrees(y.beta) == pytest.approx(56.1, abs=0.1)
+    # granmodel's square cell: side 1.22, vertices at 1.22/sqrt(2); the no-touch reach (3.60) is that radius
+    lat = lattice(0.22, 0.22, 90.0)
+    cell = lat.voronoi_cell()
+    assert cell.area == pytest.approx(1.22**2, rel=1e-12)
+    assert cell.vertex_radius == pytest.approx(1.22 / math.sqrt(2.0), rel=1e-12)
+    assert reach(0.22, 0.22, 90.0) == pytest.approx(cell.vertex_radius, rel=1e-12)
+    np.testing.assert_allclose(relevant_lengths(lat), [1.22, 1.22, 1.22 * math.sqrt(2.0)], rtol=1e-12)
+    _assert_thesis_matches_voronoi(bracket, lat)  # the bracketed reading gives granmodel's cell
+    # the literal reading keeps the row spacing (same area) but describes another lattice: its Voronoi
+    # vectors are not the square's and its [l]_max falls 7 % short of granmodel's reach
+    ylit = thesis_lengths(literal.beta, literal.dmin, literal.dmax)
+    assert ylit.area == pytest.approx(cell.area, rel=1e-9)
+    assert ylit.lmax < 0.95 * cell.vertex_radius
+    assert abs(ylit.e - relevant_lengths(lat)[2]) > 0.4
 
 
 def _assert_thesis_matches_voronoi(tr: Transformed, lat: BumpLattice):

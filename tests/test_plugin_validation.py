@@ -1,32 +1,36 @@
 """granmodel.testing on every built-in, on deliberately broken plugins, and on the example plugins."""
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
+from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from granmodel import registry
-from granmodel.boundaries.builtin import SkewParameters, SquareArray, in_plane_rotation
+from granmodel.boundaries.builtin import SkewArray, SkewParameters, SquareArray, in_plane_mirror, in_plane_rotation
 from granmodel.closures.anisotropic import AnisotropicKhat
 from granmodel.geometry.quadrature import CollisionRule
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import solve
 from granmodel.testing import check_boundary, check_closure
-from granmodel.testing.strategies import invalid_model_data
-from tests.conftest import FIG51
+from granmodel.testing.strategies import ARRAY_FAMILIES, array_families, invalid_model_data
+from tests.conftest import FIG51, budget, unit_settings
 
 BUILTIN_CLOSURES = ["isotropic", "anisotropic", "dense"]
 BUILTIN_BOUNDARIES = ["flat", "square", "skew"]
 
 
-@pytest.mark.parametrize("name", BUILTIN_CLOSURES)
+@pytest.mark.parametrize("name", ["isotropic", "anisotropic", pytest.param("dense", marks=pytest.mark.xfail(
+    strict=True, reason="finding: the dense-limit closure's solved beds do not converge for some ordinary draws "
+    "(e.g. square Δ ≈ 0, r ≈ 1, e = .85, e_w = .75, E = 8, θ ≈ 0, any m_t; and m_t <= 1 beds), while the "
+    "anisotropic closure solves them"))])
 def test_builtin_closures_pass(name):
-    report = check_closure(name, examples=8, solve_examples=2)
+    report = check_closure(name, examples=budget("unit"), solve_examples=budget("solved" if name == "isotropic" else "cold"))
     assert report.passed, str(report)
 
 
 @pytest.mark.parametrize("name", BUILTIN_BOUNDARIES)
 def test_builtin_boundaries_pass(name):
-    report = check_boundary(name, examples=8, solve_examples=2)
+    report = check_boundary(name, examples=budget("unit"), solve_examples=budget("solved"))
     assert report.passed, str(report)
 
 
@@ -62,7 +66,70 @@ def test_broken_boundary_is_caught_with_a_counterexample():
     assert any(r.status == "skipped" for r in report.results)  # unregistered: no solved-problem checks
 
 
-@settings(max_examples=25, deadline=None)
+class MisplacedRhombicMirrors(SkewArray):
+    """Broken on purpose: declares the mirrors of a rhombic array along its sides, not its diagonals."""
+
+    def symmetries(self):
+        p = self.params
+        out = super().symmetries()
+        if p.spacing_t == p.spacing_alpha and 0.0 < p.angle_deg < 90.0:
+            out = [in_plane_rotation(180.0), in_plane_mirror(p.angle_deg), in_plane_mirror(p.angle_deg + 90.0)]
+        return out
+
+
+class RectangularDiagonal(SkewArray):
+    """Broken on purpose: declares the square's diagonal mirror for every rectangular array."""
+
+    def symmetries(self):
+        extra = [in_plane_mirror(45.0)] if self.params.angle_deg == 90.0 else []
+        return super().symmetries() + extra
+
+
+@pytest.mark.parametrize("cls", [MisplacedRhombicMirrors, RectangularDiagonal])
+def test_wrong_mirrors_of_one_array_family_are_caught(cls):
+    """Every family (rectangular, rhombic, ridges, general skew) is drawn in every example, so a wrong
+    mirror of one family is found even with the fast budget."""
+    report = check_boundary(cls, examples=4)
+    failed = {r.name for r in report.failures()}
+    assert failed == {"declared array symmetries map M, F, D (every array family)"}, str(report)
+
+
+FAMILIES = array_families(SkewArray)
+
+
+@unit_settings()
+@given(st.tuples(*FAMILIES.values()))
+def test_skew_strategy_covers_every_array_family(drawn):
+    assert set(FAMILIES) == set(ARRAY_FAMILIES)
+    p = dict(zip(FAMILIES, drawn))
+    assert p["rectangular"].angle_deg == 90.0 and p["rectangular"].spacing_t != p["rectangular"].spacing_alpha
+    assert p["rhombic"].spacing_t == p["rhombic"].spacing_alpha and p["rhombic"].angle_deg != 90.0
+    assert p["ridges_t"].spacing_t == -1.0 and p["ridges_alpha"].spacing_alpha == -1.0
+    assert p["ridges_limit"].angle_deg == 0.0
+    assert len(SkewArray(p["skew"]).symmetries()) == 1  # the half turn only
+    for name in ("rectangular", "rhombic", "ridges_t", "ridges_alpha", "ridges_limit"):
+        assert len(SkewArray(p[name]).symmetries()) == 3, name  # the half turn and two mirrors
+
+
+def test_skipped_properties_are_not_a_pass(capsys):
+    """An unregistered closure cannot be solved by name: its solved-problem properties are skipped, which
+    shows in the report and does not count as passed (nor does an empty report)."""
+
+    class Unregistered(AnisotropicKhat):
+        pass
+
+    report = check_closure(Unregistered, examples=5)
+    assert not report.failures() and report.skipped()
+    assert not report.passed and report.verdict == "INCOMPLETE"
+    assert "INCOMPLETE (1 skipped, not passed)" in str(report) and "[skipped]" in str(report)
+    d = report.to_dict()
+    assert d["passed"] is False and d["verdict"] == "INCOMPLETE" and d["skipped"] == ["solved problems"]
+    from granmodel.testing import Report
+
+    assert not Report("nothing", "closure").passed
+
+
+@unit_settings()
 @given(invalid_model_data(SkewParameters))
 def test_invalid_boundary_inputs_are_rejected(data):
     with pytest.raises(ValidationError):

@@ -1,11 +1,11 @@
 """Hypothesis properties of solved problems: identities, phase and mirror symmetry, robustness."""
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation, solve
-from tests.conftest import FIG51
+from tests.conftest import FIG51, solved_settings
 
 
 def make(theta, phi, xi_nt, xi_nta, energy, m_t, e, alpha=90.0, kind="square"):
@@ -21,7 +21,7 @@ angles = st.floats(5.0, 85.0)
 phases = st.floats(0.0, 360.0)
 
 
-@settings(max_examples=8, deadline=None)
+@solved_settings()
 @given(theta=angles, phi=st.floats(0, 90), xi_nt=phases, xi_nta=phases, energy=st.floats(0.5, 12.0),
        m_t=st.floats(1.0, 12.0), e=st.floats(0.6, 0.98))
 def test_identities_hold_for_random_problems(theta, phi, xi_nt, xi_nta, energy, m_t, e):
@@ -36,7 +36,7 @@ def test_identities_hold_for_random_problems(theta, phi, xi_nt, xi_nta, energy, 
     assert 0 < s["nu_base"] <= s["nu_max"] < 0.65 and s["T_sqrt_top"] <= s["T_sqrt_base"]
 
 
-@settings(max_examples=6, deadline=None)
+@solved_settings()
 @given(theta=angles, phi=st.floats(0, 90), xi_nt=phases, xi_nta=phases)
 def test_phase_shift_by_180_in_both_directions_reverses_the_slip(theta, phi, xi_nt, xi_nta):
     """ξ → ξ + 180° flips β_nt, β_nτ (keeps β_tτ): the slip reverses, temperatures stay."""
@@ -48,7 +48,7 @@ def test_phase_shift_by_180_in_both_directions_reverses_the_slip(theta, phi, xi_
     assert b["T_sqrt_base"] == pytest.approx(a["T_sqrt_base"], rel=1e-10)
 
 
-@settings(max_examples=6, deadline=None)
+@solved_settings()
 @given(theta=angles, phi=st.floats(0, 90), xi_nt=phases, xi_nta=phases)
 def test_swapping_t_and_tau_on_a_square_array_swaps_the_slip(theta, phi, xi_nt, xi_nta):
     a = solve(make(theta, phi, xi_nt, xi_nta, 4.0, 5.0, 0.9)).summary

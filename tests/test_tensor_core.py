@@ -49,8 +49,14 @@ def test_symmetries_and_traces(s):
         np.testing.assert_allclose(K3, K3.transpose(perm), atol=1e-12)  # fully symmetric
     nu, G, T, Khat, L, gradT, gradKhat, e = s
     D = tensor._sym(L)
-    for A in (D @ D, Khat @ Khat, 0.5 * (Khat @ D + D @ Khat)):
-        assert np.trace(tensor._dev(A)) == pytest.approx(0.0, abs=1e-12)  # deviatoric pieces of (2.38)
+    # traces: K̂ (traceless) and the deviatoric rate do not enter the mean pressure, only the bulk term
+    scale = float(np.abs(out["P"]).max())
+    bulk = 4 * (1 + e) * nu * G * sqrt(T) * np.trace(D) / sqrt(pi)
+    assert np.trace(out["P"]) == pytest.approx(3 * tensor.isotropic_pressure(nu, G, T, e) - bulk,
+                                               rel=1e-12, abs=1e-12 * scale)
+    # elastic collisions conserve energy in any state: tr Γ = 0 at e = 1 (γ_ii ∝ 1 − e, the spin is traceless)
+    elastic = tensor.source_of_second_moment(nu, G, T, Khat, L, 1.0)
+    assert abs(np.trace(elastic)) <= 1e-12 * float(np.abs(elastic).max())
 
 
 @given(states(), rotations())
@@ -127,13 +133,26 @@ def test_core_accepts_casadi_symbols():
     np.testing.assert_allclose(np.asarray(f(vals)).reshape(3, 3), ref, rtol=1e-12)
 
 
-def test_dense_and_anisotropic_closures_differ_only_in_alpha_beta():
+@given(gst.local_states())
+def test_dense_and_anisotropic_closures_differ_only_in_alpha_beta(s):
+    nu, T, Khat, L, gradT, gradKhat, e = s
     a, d = AnisotropicKhat(radial), DenseLimit(radial)
-    gradT = np.array([0.0, 0.0, 1.0])
-    Qa = a.flux_of_second_moment(0.3, 1.0, gradT, np.zeros((3, 3, 3)), 0.9)
-    Qd = d.flux_of_second_moment(0.3, 1.0, gradT, np.zeros((3, 3, 3)), 0.9)
-    G = radial.G(0.3)
-    assert Qa[2, 2, 2] / Qd[2, 2, 2] == pytest.approx(
-        (tensor.alpha_coefficient(G, 0.9) + 2 * tensor.beta_coefficient(G, 0.9)) / 3)
-    np.testing.assert_allclose(a.pressure_tensor(0.3, 1.0, np.zeros((3, 3)), np.zeros((3, 3)), 0.9),
-                               d.pressure_tensor(0.3, 1.0, np.zeros((3, 3)), np.zeros((3, 3)), 0.9))
+    G, D = radial.G(nu), tensor._sym(L)
+    Qa = a.flux_of_second_moment(nu, T, gradT, gradKhat, e)
+    Qd = d.flux_of_second_moment(nu, T, gradT, gradKhat, e)
+    alpha, beta = tensor.alpha_coefficient(G, e), tensor.beta_coefficient(G, e)
+    np.testing.assert_allclose(Qa, tensor.flux_of_second_moment(nu, G, T, gradT, gradKhat, e, alpha, beta),
+                               rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Qd, tensor.flux_of_second_moment(nu, G, T, gradT, gradKhat, e, 1.0, 1.0),
+                               rtol=1e-12, atol=1e-14)
+    # the same pressure (2.30) and source (2.37) in any state, not only the isotropic one
+    for c in (a, d):
+        np.testing.assert_allclose(c.pressure_tensor(nu, T, Khat, D, e), tensor.pressure_tensor(nu, G, T, Khat, D, e),
+                                   rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(c.source_of_second_moment(nu, T, Khat, L, e),
+                                   tensor.source_of_second_moment(nu, G, T, Khat, L, e), rtol=1e-12, atol=1e-14)
+    # along a pure temperature gradient Q_nnn is in the ratio (α + 2β)/3
+    gz = np.array([0.0, 0.0, 1.0])
+    Qa = a.flux_of_second_moment(nu, T, gz, np.zeros((3, 3, 3)), e)
+    Qd = d.flux_of_second_moment(nu, T, gz, np.zeros((3, 3, 3)), e)
+    assert Qa[2, 2, 2] / Qd[2, 2, 2] == pytest.approx((alpha + 2 * beta) / 3, rel=1e-12)

@@ -264,21 +264,37 @@ def test_balance_with_slip_odd_part(kname):
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("kname", list(KS))
 def test_exact_forms_with_slip(kname):
+    """The exact forms against the Monte Carlo (the reference), then the code's rates against them:
+    M exact in its even part and to O(v^3) in its odd part, and the O(v) error of the balance is
+    exactly the documented (1+e) s^2/4 (v k + k v) from the Phi = 0 truncation of F, D."""
     k, B, e, v = KS[kname], BS["rand"], E_W, V_SLIP
     res = _mc(kname, "rand", e, True)
     for sign, key in ((1, "+"), (-1, "-")):
         M_mc, M_se, S_mc, S_se, tr_mc, tr_se = res[key]
         M, F, D, bal = _exact(k, B, sign * v, e)
-        np.testing.assert_allclose(0.5 * (np.outer(M, sign * v) + np.outer(sign * v, M)) + F - D, bal,
-                                   rtol=1e-12, atol=1e-14)
         _check(f"exact M ({key}v)", M_mc, M_se, M)
         _check(f"exact balance ({key}v)", S_mc, S_se, bal)
         _check(f"exact trace ({key}v)", tr_mc, tr_se, np.trace(bal))
     _, _, S_mc, S_se, _, _ = res["odd"]
     mu = v @ k
     s2 = k @ (T * np.eye(3) + B) @ k
+    s = sqrt(s2)
     odd1 = (1 + e) * mu * (0.75 * (1 + e) * s2 - T) * np.outer(k, k)  # first order in v
-    _check("exact balance odd part, O(v)", S_mc, S_se, odd1, (1 + e) ** 2 * abs(mu) ** 3 / sqrt(s2))
+    _check("exact balance odd part, O(v)", S_mc, S_se, odd1, (1 + e) ** 2 * abs(mu) ** 3 / s)
+    # the code: E[Y_+^2] = s^2/2 + mu^2/2 (even part, exact) + sqrt(2/pi) s mu + mu^3/(3 sqrt(2 pi) s) + O(mu^5);
+    # the code keeps s^2/2 + sqrt(2/pi) s mu, so exact - code = (1+e) k (mu^2/2 + mu^3/(3 sqrt(2 pi) s)) + O(mu^5)
+    for sign in (1, -1):
+        m = sign * mu
+        M_code, _, _, bal_code = _code(k, B, sign * v, e)
+        M_ex = _exact(k, B, sign * v, e)[0]
+        dropped = (1 + e) * k * (0.5 * m**2 + m**3 / (3 * sqrt(2 * pi) * s))
+        np.testing.assert_allclose(M_ex - M_code, dropped, rtol=0, atol=(1 + e) * abs(m) ** 5 / s**3 + 1e-14)
+    code_odd = 0.5 * (_code(k, B, v, e)[3] - _code(k, B, -v, e)[3])
+    np.testing.assert_allclose(code_odd, 0.25 * (1 + e) * s2 * (np.outer(v, k) + np.outer(k, v)),
+                               rtol=1e-12, atol=1e-15)
+    code_even = 0.5 * (_code(k, B, v, e)[3] + _code(k, B, -v, e)[3])
+    np.testing.assert_allclose(code_even, _exact(k, B, np.zeros(3), e)[3], rtol=0,
+                               atol=2 * (1 + e) ** 2 * mu**2 * s)  # the v = 0 balance, to O(v^2)
 
 
 @pytest.mark.parametrize("kname", list(KS))

@@ -38,17 +38,29 @@ class Report:
 
     @property
     def passed(self) -> bool:
-        return all(r.status != "failed" for r in self.results)
+        """True only if every property ran and passed: a skipped property is not a pass."""
+        return bool(self.results) and all(r.status == "passed" for r in self.results)
 
     def failures(self) -> list:
         return [r for r in self.results if r.status == "failed"]
 
+    def skipped(self) -> list:
+        return [r for r in self.results if r.status == "skipped"]
+
+    @property
+    def verdict(self) -> str:
+        """PASSED, FAILED (a property failed) or INCOMPLETE (none failed, but some were not run)."""
+        if self.failures():
+            return "FAILED"
+        return "PASSED" if self.passed else "INCOMPLETE"
+
     def to_dict(self) -> dict:
-        return {"plugin": self.plugin, "kind": self.kind, "passed": self.passed,
-                "results": [asdict(r) for r in self.results]}
+        return {"plugin": self.plugin, "kind": self.kind, "passed": self.passed, "verdict": self.verdict,
+                "skipped": [r.name for r in self.skipped()], "results": [asdict(r) for r in self.results]}
 
     def __str__(self) -> str:
-        lines = [f"{self.kind} '{self.plugin}': {'PASSED' if self.passed else 'FAILED'}"]
+        head = self.verdict + (f" ({len(self.skipped())} skipped, not passed)" if self.skipped() else "")
+        lines = [f"{self.kind} '{self.plugin}': {head}"]
         for r in self.results:
             lines.append(f"  [{r.status:7s}] {r.name}")
             if r.status != "passed" and r.detail:
@@ -219,53 +231,94 @@ def _second_moment_properties(c: SecondMomentClosure):
             ("elastic isotropic state does not dissipate", gst.local_states(), elastic)]
 
 
-def _solved_properties(closure: str, boundary_kind: str | None):
-    def identities(p):
-        from granmodel.simulation import solve
+def _solved_properties(closure: str, boundary_kind: str | None, second_moment: bool = False):
+    """Properties every correct solved bed has, for the isotropic (Chapter 5) and the second-moment
+    (Chapters 4/6) models alike: a converged solve, the integral identities, positive temperatures and
+    densities, and the phase symmetries of the vibration."""
+    from granmodel import solve
 
-        sol = solve(p)
+    cache = {}  # the properties draw the same problems (same seed): solve each once
+
+    def solved(p):
+        key = p.model_dump_json()
+        if key not in cache:
+            if len(cache) >= 64:
+                cache.clear()
+            cache[key] = solve(p)
+        sol = cache[key]
         assert sol.converged, f"not converged: {sol.solver.message}"
+        return sol
+
+    def identities(p):
+        sol = solved(p)
         ids = sol.identities
-        assert ids["base_normal_stress"] < 1e-10, f"P_nn(0) = m_t violated: {ids['base_normal_stress']:.2e}"
+        # P_nn(0) = m_t holds to round-off in the isotropic model; the second-moment model imposes it
+        # through the base flux conditions, i.e. to the Newton tolerance
+        tol = 10.0 * p.solver.tolerance if second_moment else 1e-10
+        assert ids["base_normal_stress"] < tol, f"P_nn(0) = m_t violated: {ids['base_normal_stress']:.2e}"
         assert ids["mass_integral"] < 1e-5, f"∫ν dz = m_t violated: {ids['mass_integral']:.2e}"
         assert ids["energy_balance"] < 1e-7, f"energy in at the base ≠ dissipation: {ids['energy_balance']:.2e}"
+        if "shear_stress" in ids:
+            assert ids["shear_stress"] < 1e-10, f"S_nt = S_nτ = 0 violated on a level bed: {ids['shear_stress']:.2e}"
         assert all(v < 1e-9 for v in sol.solver.boundary_residuals.values()), sol.solver.boundary_residuals
 
-    def phases(p):
-        from granmodel.simulation import solve
+    def positivity(p):
+        sol = solved(p)
+        prof, s = sol.profiles, sol.summary
+        T, nu = np.asarray(prof["T"], float), np.asarray(prof["nu"], float)
+        assert np.all(np.isfinite(T)) and T.min() > 0.0, f"T must be positive: min T = {T.min():.3g}"
+        limit = p.closure.packing_limit
+        assert nu.min() > 0.0 and nu.max() < limit, f"0 < ν < ν_m = {limit:g} violated: [{nu.min():.3g}, {nu.max():.3g}]"
+        assert 0.0 < s["nu_base"] <= s["nu_max"] < limit, "summary ν out of (0, ν_m)"
+        assert s["T_sqrt_top"] <= s["T_sqrt_base"], "the top of a bed heated from below is not hotter than its base"
+        if second_moment and not any(f.startswith("non_realisable") for f in sol.flags):
+            for key in ("T_n", "T_t", "T_tau"):
+                assert np.asarray(prof[key]).min() > 0.0, f"{key} must be positive in a realisable state"
 
-        still = solve(p.replace("vibration.phase_nt_deg", 90.0).replace("vibration.phase_ntau_deg", 90.0)).summary
-        assert still["slip"] <= 1e-10 * max(1.0, still["T_sqrt_base"]), \
-            f"ξ_nt = ξ_nτ = 90° must give no mean motion (slip {still['slip']:.3e})"
+    def phases(p):
+        base = solved(p)
+        scale = max(1.0, base.summary["T_sqrt_base"])
+        still = solve(p.replace("vibration.phase_nt_deg", 90.0).replace("vibration.phase_ntau_deg", 90.0),
+                      warm_start=base)
+        assert still.converged, f"ξ = 90° not converged: {still.solver.message}"
+        floor = (1e-8 if second_moment else 1e-10) * scale  # a resting bed is at rest to the Newton tolerance
+        assert still.summary["slip"] <= floor, \
+            f"ξ_nt = ξ_nτ = 90° must give no mean motion (slip {still.summary['slip']:.3e})"
         shifted = p.replace("vibration.phase_nt_deg", p.vibration.phase_nt_deg + 180.0) \
                    .replace("vibration.phase_ntau_deg", p.vibration.phase_ntau_deg + 180.0)
-        a, b = solve(p).summary, solve(shifted).summary
-        tol = 1e-7 * a["slip"] + 1e-10 * max(1.0, a["T_sqrt_base"])  # round-off floor for a resting bed
+        other = solve(shifted, warm_start=base)
+        assert other.converged, f"ξ + 180° not converged: {other.solver.message}"
+        a, b = base.summary, other.summary
+        tol = 1e-7 * a["slip"] + floor
         assert abs(a["u_t"] + b["u_t"]) <= tol and abs(a["u_tau"] + b["u_tau"]) <= tol, \
             f"ξ → ξ + 180° must reverse the motion: {a['u_t'], a['u_tau']} vs {b['u_t'], b['u_tau']}"
+        assert abs(a["T_sqrt_base"] - b["T_sqrt_base"]) <= 1e-7 * a["T_sqrt_base"], \
+            "ξ → ξ + 180° must keep the temperature"
 
-    strategy = gst.problems(closure, boundary_kind)
+    # second-moment models: beds of m_t >= 2, where the dense bed the Chapter 4/6 closures describe exists
+    # (the dense-limit closure has no converged solution for m_t ~ 0.5-1, whose bed is dilute throughout)
+    strategy = gst.problems(closure, boundary_kind, mass_holdup=st.floats(2.0, 12.0) if second_moment else None)
     return [("solved problems: P_nn(0) = m_t, ∫ν dz = m_t, energy balance, boundary residuals", strategy, identities),
+            ("solved problems: T > 0, 0 < ν < ν_m, top no hotter than base", strategy, positivity),
             ("solved problems: ξ = 90° no motion, ξ + 180° reverses it", strategy, phases)]
 
 
 def check_closure(cls_or_name, examples: int = 20, random_seed: int = 0, solve_examples: int | None = None) -> Report:
-    """Run the closure invariants; solved-problem checks need a registered isotropic closure."""
+    """Run the closure invariants and, for a registered closure (isotropic or second-moment), the
+    solved-problem properties; an unregistered closure gets a 'skipped' result, which is not a pass."""
     name, cls = _resolve(registry.closures, cls_or_name)
     report = Report(name or cls.__name__, "closure")
     closure = cls(LunSavage(0.65))
     if isinstance(closure, IsotropicClosure):
         props = _isotropic_properties(closure)
-        solved = _solved_properties(name, "square") if name else []
     elif isinstance(closure, SecondMomentClosure):
-        props, solved = _second_moment_properties(closure), []
-        report.results.append(PropertyResult("solved problems", "skipped",
-                                             "no free-surface solver for second-moment closures yet"))
+        props = _second_moment_properties(closure)
     else:
         report.results.append(PropertyResult("interface", "failed",
                                              f"{cls!r} is neither an IsotropicClosure nor a SecondMomentClosure"))
         return report
-    if isinstance(closure, IsotropicClosure) and not name:
+    solved = _solved_properties(name, "square", isinstance(closure, SecondMomentClosure)) if name else []
+    if not name:  # a Problem names its closure: an unregistered class cannot be solved
         report.results.append(PropertyResult("solved problems", "skipped", "closure is not registered by name"))
     n_solve = max(2, examples // 5) if solve_examples is None else solve_examples
     for prop_name, strategy, check in props:
@@ -312,15 +365,19 @@ def _boundary_properties(cls):
         _close(D, D.T, 1e-12, "D_ij = D_ji")
 
     def symmetries(x):
-        p, beta, T, v = x
-        b = cls(p)
-        rule = b.collision_rule(quad)
-        M, F, D = _rates(cls, rule, T, beta, v, b.restitution)
-        for S in b.symmetries():
-            M2, F2, D2 = _rates(cls, rule, T, S @ beta @ S.T, S @ v, b.restitution)
-            _close(M2, S @ M, 1e-8, f"M under declared symmetry {np.round(S, 3).tolist()}")
-            _close(F2, S @ F @ S.T, 1e-8, "F under declared symmetry")
-            _close(D2, S @ D @ S.T, 1e-8, "D under declared symmetry")
+        ps, beta, T, v = x
+        for p in ps:  # one parameter set per array family (or the single one of another boundary)
+            b = cls(p)
+            rule = b.collision_rule(quad)
+            M, F, D = _rates(cls, rule, T, beta, v, b.restitution)
+            for S in b.symmetries():
+                _close(S @ S.T, np.eye(3), 1e-12, "a declared symmetry must be orthogonal")
+                assert abs(S[2, 2] - 1.0) < 1e-12 and np.allclose(S[2, :2], 0.0) and np.allclose(S[:2, 2], 0.0), \
+                    "a declared symmetry must keep the normal n"
+                M2, F2, D2 = _rates(cls, rule, T, S @ beta @ S.T, S @ v, b.restitution)
+                _close(M2, S @ M, 1e-8, f"M under declared symmetry {np.round(S, 3).tolist()}")
+                _close(F2, S @ F @ S.T, 1e-8, "F under declared symmetry")
+                _close(D2, S @ D @ S.T, 1e-8, "D under declared symmetry")
 
     def flat(x):
         p, beta, T, v = x
@@ -332,10 +389,14 @@ def _boundary_properties(cls):
 
     temps = st.floats(0.05, 10.0)
     slips = st.lists(st.floats(-1.0, 1.0), min_size=2, max_size=2).map(lambda u: np.array([u[0], u[1], 0.0]))
+    families = gst.array_families(cls)
+    # every family of a general array in every example, so each family's extra mirrors are checked
+    param_sets = st.tuples(*families.values()) if families else st.tuples(params)
     return [("collision rule: unit k, k_n > 0, W > 0, Σ W k_n = 1", params, well_formed),
             ("still wall (B = 0): only removes energy; elastic: conserves it", st.tuples(params, temps), energy),
             ("F, D symmetric", st.tuples(params, gst.psd_matrices(), temps), symmetric_rates),
-            ("declared array symmetries map M, F, D", st.tuples(params, gst.psd_matrices(), temps, slips), symmetries),
+            ("declared array symmetries map M, F, D" + (" (every array family)" if families else ""),
+             st.tuples(param_sets, gst.psd_matrices(), temps, slips), symmetries),
             ("flat wall: no tangential momentum", st.tuples(params, gst.psd_matrices(), temps, slips), flat)]
 
 

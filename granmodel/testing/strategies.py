@@ -11,6 +11,7 @@ import typing
 
 import annotated_types as at
 import numpy as np
+from hypothesis import assume
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
@@ -121,9 +122,9 @@ def particles():
     return model_strategy(Particles, {"restitution": SENSIBLE["restitution"]})
 
 
-def beds(inclined: bool = False):
+def beds(inclined: bool = False, mass_holdup=None):
     """Beds; horizontal unless ``inclined`` (the isotropic model has no shear stress)."""
-    ranges = {"mass_holdup": SENSIBLE["mass_holdup"]}
+    ranges = {"mass_holdup": SENSIBLE["mass_holdup"] if mass_holdup is None else mass_holdup}
     if not inclined:
         ranges["inclination_deg"] = st.just(0.0)
     return model_strategy(Bed, ranges)
@@ -133,8 +134,67 @@ def vibrations():
     return model_strategy(StatisticalVibration, {k: SENSIBLE[k] for k in ("energy", "phase_nt_deg", "phase_ntau_deg")})
 
 
+ARRAY_FIELDS = ("angle_deg", "spacing_t", "spacing_alpha")
+ARRAY_FAMILIES = ("rectangular", "rhombic", "ridges_t", "ridges_alpha", "ridges_limit", "skew")
+
+
+def _array_family(model: type[BaseModel], family: str):
+    """Parameters of one family of bump arrays α, Δ_t, Δ_α (Fig 3.3), each with its own symmetries:
+
+    * rectangular: α = 90°, Δ_t ≠ Δ_α (mirrors along t and τ);
+    * rhombic: Δ_t = Δ_α, α ≠ 90° (mirrors along the bisectors of the array directions);
+    * ridges_t / ridges_alpha: Δ_t = −1 or Δ_α = −1, bumps merged into ridges (mirrors along and across them);
+    * ridges_limit: α = 0 with Δ_t = Δ_α, the α → 0 limit (ridges along τ);
+    * skew: a general array (centrosymmetric only).
+    The other fields are drawn as by :func:`model_strategy`; the no-touch condition filters the draws.
+    """
+    others = {(f.alias or n): field_strategy(f, {"restitution": SENSIBLE["restitution"],
+                                                 "size_ratio": SENSIBLE["size_ratio"]}, n)
+              for n, f in model.model_fields.items() if n not in ARRAY_FIELDS}
+    gap = st.floats(-0.95, 0.3)  # wider gaps mostly violate the no-touch condition (3.59)–(3.61)
+    angle = st.floats(5.0, 85.0)
+
+    @st.composite
+    def build(draw):
+        data = draw(st.fixed_dictionaries(others))
+        if family == "rectangular":
+            a, dt, da = 90.0, draw(gap), draw(gap)
+            assume(dt != da)
+        elif family == "rhombic":
+            a, dt = draw(angle), draw(gap)
+            da = dt
+        elif family == "ridges_t":
+            a, dt, da = draw(st.one_of(angle, st.just(90.0))), -1.0, draw(gap)
+        elif family == "ridges_alpha":
+            a, dt, da = draw(st.one_of(angle, st.just(90.0))), draw(gap), -1.0
+        elif family == "ridges_limit":
+            a, dt = 0.0, draw(gap)
+            da = dt
+        else:
+            a, dt, da = draw(angle), draw(gap), draw(gap)
+            assume(dt != da)
+        data.update(angle_deg=a, spacing_t=dt, spacing_alpha=da)
+        return data
+
+    return build().map(lambda d: _try(model, d)).filter(lambda m: m is not None)
+
+
+def array_families(boundary_cls) -> dict | None:
+    """{family: strategy} for a boundary whose parameters are a general array (angle_deg, spacing_t,
+    spacing_alpha all free, as the built-in 'skew'); None for any other boundary."""
+    fields = boundary_cls.Parameters.model_fields
+    if not all(n in fields for n in ARRAY_FIELDS) or any(fields[n].annotation is not float for n in ARRAY_FIELDS):
+        return None
+    return {family: _array_family(boundary_cls.Parameters, family) for family in ARRAY_FAMILIES}
+
+
 def boundaries_of(boundary_cls):
-    """Valid parameters of one boundary class (registered or not)."""
+    """Valid parameters of one boundary class (registered or not); for general arrays every family of
+    :func:`array_families` is drawn (uniform draws of α, Δ_t, Δ_α would almost never give α = 90°, Δ_t = Δ_α
+    or Δ = −1, whose extra symmetries would then go unchecked)."""
+    families = array_families(boundary_cls)
+    if families:
+        return st.one_of(*families.values())
     return model_strategy(boundary_cls.Parameters,
                           {"restitution": SENSIBLE["restitution"], "size_ratio": SENSIBLE["size_ratio"]})
 
@@ -145,12 +205,13 @@ def boundaries(kind: str | None = None):
     return st.one_of(*[boundaries_of(registry.boundaries[k]) for k in kinds])
 
 
-def problems(closure: str = "isotropic", boundary_kind: str | None = None):
-    """Valid, solvable Problems (isotropic closure, moderate energy and depth, error estimate off)."""
+def problems(closure: str = "isotropic", boundary_kind: str | None = None, mass_holdup=None):
+    """Valid, solvable Problems (the named closure, moderate energy and depth, error estimate off);
+    ``mass_holdup`` (a strategy) overrides the drawn depths."""
     return st.builds(
         lambda p, b, v, d: Problem(closure=closure, particles=p, boundary=b, vibration=v, bed=d,
                                    solver=SolverOptions(error_estimate=False)),
-        particles(), boundaries(boundary_kind), vibrations(), beds())
+        particles(), boundaries(boundary_kind), vibrations(), beds(mass_holdup=mass_holdup))
 
 
 # --- local states for constitutive checks -----------------------------------------------------
