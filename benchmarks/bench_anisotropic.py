@@ -11,23 +11,20 @@ from pathlib import Path
 import numpy as np
 from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, timed
 
-from granmodel import anisotropic_simulation
-from granmodel.parameters.problem import Problem
-from granmodel.solvers.newton import solve_newton
-from granmodel.sweep import sweep
+from granmodel import NewtonSolver, Problem, sweep
 
 
 def main() -> dict:
     problem = Problem.model_validate({**CONFIG, "closure": "anisotropic"})
-    tol, it = problem.solver.tolerance, problem.solver.max_iterations
-    build_s, sim, cold_s, sol, (warm_s, fresh_s), res, thetas, params = cold_and_warm(problem, anisotropic_simulation._compiled)
+    build_s, sim, cold_s, sol, (warm_s, fresh_s), res, thetas, params = cold_and_warm(problem)
 
     def raw_sweep():
-        start = solve_newton(sim.compiled, sol.state, params[25], tol, it).x
+        solver = NewtonSolver(problem.solver.tolerance, problem.solver.max_iterations)
+        start = solver.solve(sim.compiled, sol.state, params[25]).x
         for order in (params[25:], params[24::-1]):  # outward from the middle, chaining warm starts
             x = start
             for p in order:
-                r = solve_newton(sim.compiled, x, p, tol, it)
+                r = solver.solve(sim.compiled, x, p)
                 if not r.converged:
                     return np.inf
                 x = r.x

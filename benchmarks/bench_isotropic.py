@@ -10,13 +10,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse.linalg import splu
 
-from granmodel import simulation
-from granmodel.parameters.problem import Problem
-from granmodel.simulation import Simulation
-from granmodel.solvers.newton import solve_newton
-from granmodel.sweep import sweep
+from granmodel import NewtonSolver, Problem, Simulation, sweep
+from granmodel.discretisation.cache import default_cache
 
 CONFIG = {
     "closure": "isotropic",
@@ -36,29 +32,31 @@ def timed(fn, repeat=1):
     return float(np.median(times)), out
 
 
-def cold_and_warm(problem: Problem, compiled_cache):
-    """Timed cold build and solve, then a warm re-solve at θ + 1° (Newton from the previous solution;
-    parameters are CasADi inputs; chord Newton with the previous point's factors, and with none),
-    and the packed parameters of a 50-point θ sweep."""
+def cold_and_warm(problem: Problem):
+    """Timed cold build (an empty compiled cache) and solve, then a warm re-solve at θ + 1° (Newton from
+    the previous solution; parameters are CasADi inputs; a solver holding the previous point's chord
+    factors, as in a sweep, and a fresh solver), and the packed parameters of a 50-point θ sweep."""
     opts = problem.solver
-    compiled_cache.cache_clear()
-    build_s, sim = timed(lambda: Simulation(problem))
+    cache = default_cache  # emptied: the cold build is a real build; the sweeps below reuse it
+    cache.clear()
+    build_s, sim = timed(lambda: Simulation(problem, cache=cache))
     cold_s, sol = timed(lambda: sim.solve())
-    tol, it = opts.tolerance, opts.max_iterations
-    p_new = Simulation(problem.replace("vibration.theta_deg", 55.74)).p
-    previous = None  # chord Newton (anisotropic) starts from the factors of the previous point, as in a sweep
-    if getattr(sim.compiled, "fast_method", "") == "chord":
-        previous = splu(sim.compiled.residual_and_jacobian(sol.state, sim.p)[1], permc_spec="NATURAL")
+    p_new = Simulation(problem.replace("vibration.theta_deg", 55.74), cache=cache).p
 
-    def warm(factors):
-        sim.compiled.chord_factors = factors
-        return solve_newton(sim.compiled, sol.state, p_new, tol, it)
+    def warm(with_factors: bool):
+        solver = NewtonSolver(opts.tolerance, opts.max_iterations)
+        if with_factors and sim.compiled.fast_method == "chord":  # the previous point's factors, as in a sweep
+            solver.prime(sim.compiled, sol.state, sim.p)
+        t0 = time.perf_counter()
+        res = solver.solve(sim.compiled, sol.state, p_new)
+        return res, time.perf_counter() - t0
 
-    warm(previous)  # first call outside the timing (allocations)
-    warm_s, res = timed(lambda: warm(previous), repeat=20)
-    cold_factors_s, _ = timed(lambda: warm(None), repeat=20)
+    warm(True)  # first call outside the timing (allocations)
+    runs = [warm(True) for _ in range(20)]
+    res, warm_s = runs[0][0], float(np.median([t for _, t in runs]))
+    cold_factors_s = float(np.median([warm(False)[1] for _ in range(20)]))
     thetas = np.linspace(1.0, 89.0, 50)
-    params = [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas]
+    params = [Simulation(problem.replace("vibration.theta_deg", float(t)), cache=cache).p for t in thetas]
     return build_s, sim, cold_s, sol, (warm_s, cold_factors_s), res, thetas, params
 
 
@@ -67,7 +65,7 @@ def cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res) -> dict:
     return {
         "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
                 f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
-                f"{sim.n_nodes} boundary quadrature nodes",
+                f"{sim.setup.n_nodes} boundary quadrature nodes",
         "cold_build_s": build_s,
         "cold_build_casadi_s": sim.compiled.build_time,
         "cold_solve_s": cold_s,
@@ -81,15 +79,15 @@ def cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res) -> dict:
 
 def main() -> dict:
     problem = Problem.model_validate(CONFIG)
-    tol, it = problem.solver.tolerance, problem.solver.max_iterations
-    build_s, sim, cold_s, sol, (warm_s, fresh_s), res, thetas, params = cold_and_warm(problem, simulation._compiled)
+    build_s, sim, cold_s, sol, (warm_s, fresh_s), res, thetas, params = cold_and_warm(problem)
 
     # 50-point θ sweep on the compiled problem: Newton, chaining warm starts
 
     def raw_sweep():
         x, worst = sol.state, 0.0
+        solver = NewtonSolver(problem.solver.tolerance, problem.solver.max_iterations)
         for p in params:
-            r = solve_newton(sim.compiled, x, p, tol, it)
+            r = solver.solve(sim.compiled, x, p)
             worst = max(worst, r.residual if r.converged else np.inf)
             x = r.x
         return worst

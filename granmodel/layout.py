@@ -44,6 +44,7 @@ class NamedLayout:
             self._slices[name] = slice(start, start + size)
             start += size
         self.size = start
+        self._symbolic = None  # (symbol, its blocks): the last symbolic vector unpacked
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -75,7 +76,12 @@ class NamedLayout:
         if isinstance(v, (ca.SX, ca.MX, ca.DM)):
             if v.shape[0] != self.size:
                 raise ValueError(f"vector of {v.shape[0]} entries for a layout of {self.size}")
-            return {name: (v[s.start] if s.stop - s.start == 1 else v[s]) for name, s in self._slices.items()}
+            if isinstance(v, (ca.SX, ca.MX)) and self._symbolic is not None and self._symbolic[0] is v:
+                return dict(self._symbolic[1])  # a build unpacks the same symbol at every collocation point
+            out = {name: (v[s.start] if s.stop - s.start == 1 else v[s]) for name, s in self._slices.items()}
+            if isinstance(v, (ca.SX, ca.MX)):
+                self._symbolic = (v, out)
+            return dict(out)
         v = np.asarray(v)
         if v.shape[-1] != self.size:
             raise ValueError(f"array with last axis {v.shape[-1]} for a layout of {self.size}")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 
+import casadi as ca
 import numpy as np
 
 from granmodel import registry
@@ -52,7 +53,7 @@ class Simulation:
         self.cache = default_cache if cache is None else cache
         self.setup = ProblemSetup.from_problem(problem)
         self.model, self.compiled = self.cache.get(self.model_cls, problem, self.setup.n_nodes)
-        self.p = self.model.parameter_values(self.setup)
+        self.p = ca.DM(self.model.parameter_values(self.setup))
 
     # --- building blocks the models' hooks use ------------------------------------------------
     @property
@@ -62,7 +63,7 @@ class Simulation:
 
     def parameters_with(self, **values) -> np.ndarray:
         """:attr:`p` with named parameters replaced (e.g. ``m_t=2.5`` for continuation)."""
-        return self.parameters.replace(self.p, **values)
+        return ca.DM(self.parameters.replace(np.asarray(self.p).ravel(), **values))
 
     def newton(self, x0, p=None, fast: bool = True, compiled=None, max_iterations: int | None = None) -> NewtonResult:
         return self.solver.solve(self.compiled if compiled is None else compiled, x0, self.p if p is None else p,

@@ -18,6 +18,7 @@ from __future__ import annotations
 import weakref
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 import scipy.sparse.linalg as spla
 
@@ -50,6 +51,11 @@ class NewtonSolver:
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self._factors = weakref.WeakKeyDictionary()  # discretisation -> SuperLU factors of its last chord solve
 
+    def prime(self, problem, x, p) -> None:
+        """Factor the Jacobian of ``problem`` at (x, p) and keep it for the next chord solve on it
+        (what a sweep's previous point leaves behind)."""
+        self._factors[problem] = spla.splu(problem.residual_and_jacobian(x, p)[1], permc_spec="NATURAL")
+
     def forget(self) -> None:
         """Drop every stored factorisation."""
         self._factors.clear()
@@ -57,6 +63,7 @@ class NewtonSolver:
     def solve(self, problem, x0: np.ndarray, p, fast: bool = True, max_iterations: int | None = None) -> NewtonResult:
         """Solve the collocation system from ``x0`` (fast full-step Newton, then damped Newton)."""
         its = self.max_iterations if max_iterations is None else max_iterations
+        p = p if isinstance(p, ca.DM) else ca.DM(p)  # converted once, not at every residual evaluation
         if fast and problem.fast_method == "chord":
             res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem))
             if lu is not None:

@@ -30,6 +30,8 @@ the mass above ζ_top, a fraction e^{−ζ_top}, carries the same constant field
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import casadi as ca
 import numpy as np
 
@@ -82,7 +84,7 @@ class AnisotropicFreeSurface(Model):
                                                                                      INCLINED_TRUNCATION)
         return (("zeta_top", float(depth)),)
 
-    @property
+    @cached_property
     def parameters(self) -> NamedLayout:
         return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes)
                            + [("cos_phi", 1), ("sin_phi", 1), ("contact_distance", 1)])

@@ -27,6 +27,8 @@ M and F, D once χ is eliminated, leaving
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 from math import pi, sqrt
 
 import casadi as ca
@@ -59,7 +61,7 @@ class IsotropicFreeSurface(Model):
                 f"bed.inclination_deg = {problem.bed.inclination_deg:g}: the isotropic model (Chapter 5) is for "
                 "horizontal floors (no shear stress); use closure 'anisotropic'")
 
-    @property
+    @cached_property
     def parameters(self) -> NamedLayout:
         return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes))
 
