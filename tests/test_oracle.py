@@ -6,10 +6,14 @@
     of the accessible collision directions (Sections 3.1–3.3), and solves the BVP with
     scipy's solve_bvp in (w, q/P) on the mass coordinate.  granmodel is called through its
     public API only.  Summary values and profiles must agree to 1e-6 relative.
-    Measured agreement (granmodel default solver options): flat walls ~1e-12 … 1e-10;
-    square arrays ~1e-9 … 1e-8, which is granmodel's own (default) collision-direction
-    quadrature error — the oracle's 32×32-per-edge rule is converged to ~1e-13, and
-    refining granmodel's quadrature closes the gap (``test_square_gap_is_granmodel_quadrature``).
+    Measured agreement (granmodel default solver options, largest relative difference over
+    the summary keys): flat walls 9e-13 … 4e-11, and 5e-8 (T at the top of the cold, nearly
+    packed bed, within granmodel's 1e-6 mesh target); square arrays 5e-11 (undriven) and
+    1.4e-9, 1.5e-8 (driven), which is granmodel's own default collision-direction quadrature
+    — the oracle's 32×32-per-edge rule is converged to ~1e-13, and refining granmodel's
+    quadrature closes the gap (``test_square_gap_is_granmodel_quadrature``).  Profiles
+    (ν, T) agree to 2e-11 … 3e-8.  The oracle's own BVP error, by refinement, is ≤ 1e-12
+    (2e-9 for the nearly packed bed).
 (b) The anisotropic floor balance (3.2) and the tangential momentum conditions (3.1), from
     their tensor forms, at the floor state of solved anisotropic beds (flat wall, square array).
 """
@@ -127,12 +131,13 @@ def test_oracle_quadrature_converged():
 @pytest.mark.slow
 def test_oracle_bvp_converged():
     """The oracle's BVP error, by refinement: solve_bvp tolerance 1e-9 vs 1e-10 (flat wall and
-    square array) changes no summary value by more than 1e-9 (measured: ≤ 2e-11)."""
-    for cfg in (ISOTROPIC_CASES[1][1], ISOTROPIC_CASES[5][1]):
-        args = _oracle_args(cfg)
-        a = solve_isotropic(**args, tol=1e-9).summary()
-        b = solve_isotropic(**args, tol=1e-10).summary()
-        assert max(_rel(a[k], b[k]) for k in SUMMARY_KEYS) < 1e-9
+    square array; measured ≤ 6e-13) and, for the nearly packed bed solved at 1e-8, 1e-7 vs 1e-8
+    (measured 2e-9) — all far below RTOL."""
+    for i, (coarse, fine), bound in ((1, (1e-9, 1e-10), 1e-11), (5, (1e-9, 1e-10), 1e-11), (3, (1e-7, 1e-8), 1e-8)):
+        args = _oracle_args(ISOTROPIC_CASES[i][1])
+        a = solve_isotropic(**args, tol=coarse).summary()
+        b = solve_isotropic(**args, tol=fine).summary()
+        assert max(_rel(a[k], b[k]) for k in SUMMARY_KEYS) < bound, ISOTROPIC_CASES[i][0]
 
 
 def test_square_gap_is_granmodel_quadrature(solved):
@@ -168,7 +173,8 @@ ANISOTROPIC_CASES = [
 ]
 # The floor balance is one of the discrete equations granmodel solves (Newton tolerance 1e-10 on
 # scaled residuals), so at the solution it holds to ~1e-10 relative to the flux scale, provided the
-# rates are computed the same way; measured residuals are 2e-16 (flat) and 1.4e-14 (square).
+# rates are computed the same way; measured residuals are 5e-17 (flat) and 3e-15 (square; 6e-9 with
+# granmodel's default quadrature, whose rates then differ from the converged ones by that much).
 FLOOR_TOL = 1e-10
 
 

@@ -37,8 +37,10 @@ Chapter 3 with the nearly elastic rule 1 + e_w → 2 (everywhere but 1 − e_w):
 For the flat wall (k = n only) this is q(0) = 2√2 m_t [2β_nn − (1 − e_w)(T + β_nn)]/(√π (T + β_nn)^{1/2}).
 
 Numerics: ``scipy.integrate.solve_bvp`` (4th-order Lobatto IIIA collocation with adaptive
-mesh) on x ∈ [0, 1] in the primitive unknowns (w, q) — a different method and different
-unknowns from granmodel's Gauss–Legendre collocation in (ln w, q/w).  The height is
+mesh) in s = 1 − x for (w, Q = q/P), with the free surface as the regular singular point s = 0
+(see :func:`solve_isotropic`) — a different method and different unknowns from granmodel's
+Gauss–Legendre collocation in (ln w, q/w).  Cold, nearly packed beds have a thin dilute layer
+at the free surface that solve_bvp resolves only to tol ≈ 1e-8.  The height is
 z(x) = m_t ∫_0^x dx′/ν, β the height of 99 % of the mass; β_d the height of the density peak.
 """
 from __future__ import annotations
