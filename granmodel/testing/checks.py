@@ -267,7 +267,9 @@ def _solved_properties(closure: str, boundary_kind: str | None, second_moment: b
         prof, s = sol.profiles, sol.summary
         T, nu = np.asarray(prof["T"], float), np.asarray(prof["nu"], float)
         assert np.all(np.isfinite(T)) and T.min() > 0.0, f"T must be positive: min T = {T.min():.3g}"
-        limit = p.closure.packing_limit
+        spec = p.closure  # the closure's own ν_m (a plugin may fix its radial distribution, e.g. ν_m = 1)
+        limit = registry.closures[spec.name](registry.radial_distributions[spec.radial_distribution](
+            spec.packing_limit)).packing_limit
         assert nu.min() > 0.0 and nu.max() < limit, f"0 < ν < ν_m = {limit:g} violated: [{nu.min():.3g}, {nu.max():.3g}]"
         assert 0.0 < s["nu_base"] <= s["nu_max"] < limit, "summary ν out of (0, ν_m)"
         assert s["T_sqrt_top"] <= s["T_sqrt_base"], "the top of a bed heated from below is not hotter than its base"
