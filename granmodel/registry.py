@@ -23,6 +23,7 @@ class Registry(Mapping):
     def __init__(self, group: str, what: str):
         self.group, self.what = group, what
         self._loaded: dict[str, type] = {}
+        self._runtime: set[str] = set()
 
     def _points(self):
         return {ep.name: ep for ep in entry_points(group=self.group)}
@@ -37,18 +38,31 @@ class Registry(Mapping):
             self._loaded[name] = points[name].load()
         return self._loaded[name]
 
+    def register(self, name: str, cls: type) -> None:
+        """Register ``cls`` under ``name`` at run time (a plugin not installed as a package, e.g. in a
+        notebook or a test); an installed entry point of the same name is shadowed."""
+        self._loaded[name] = cls
+        self._runtime.add(name)
+
+    def unregister(self, name: str) -> None:
+        """Remove a run-time registration (installed entry points stay)."""
+        self._loaded.pop(name, None)
+        self._runtime.discard(name)
+
     def __iter__(self):
-        return iter(sorted(self._points()))
+        return iter(sorted(set(self._points()) | self._runtime))
 
     def __len__(self) -> int:
-        return len(self._points())
+        return len(list(iter(self)))
 
     def describe(self) -> dict[str, str]:
         """name → first line of the plugin's docstring, and where it comes from."""
-        out = {}
-        for name, ep in sorted(self._points().items()):
+        out, points = {}, self._points()
+        for name in self:
             doc = (self[name].__doc__ or "").strip().splitlines()
-            out[name] = f"{doc[0] if doc else ''}  [{ep.value}]"
+            where = points[name].value if name in points and name not in self._runtime \
+                else "registered at run time"
+            out[name] = f"{doc[0] if doc else ''}  [{where}]"
         return out
 
 

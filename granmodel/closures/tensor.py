@@ -36,6 +36,16 @@ def _sym(A):
     return 0.5 * (A + A.T)
 
 
+def deviatoric_part(A):
+    """A − (tr A/3) I."""
+    return _dev(A)
+
+
+def symmetric_part(A):
+    """(A + Aᵀ)/2."""
+    return _sym(A)
+
+
 # --- coefficient functions ---------------------------------------------------------------
 def F_coefficient(G, e):
     """F(ν, e) = 1 + 1/(2(1+e)G)  (2.31)."""

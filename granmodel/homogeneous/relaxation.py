@@ -27,7 +27,7 @@ def _khat(y5) -> np.ndarray:
 def second_moment_rate(kappa: np.ndarray, e: float) -> np.ndarray:
     """dκ_ij/ds from the tensor source γ (2.38) with D = 0."""
     tau = np.trace(kappa) / 3.0
-    gamma = tensor.gamma_source(1.0, 1.0, tau, tensor._dev(kappa), np.zeros((3, 3)), e)
+    gamma = tensor.gamma_source(1.0, 1.0, tau, tensor.deviatoric_part(kappa), np.zeros((3, 3)), e)
     return sqrt(pi) * gamma
 
 
@@ -35,7 +35,7 @@ def rhs(s, y, e):
     """y = (τ, κ̂11, κ̂22, κ̂12, κ̂13, κ̂23)."""
     tau, kh = y[0], _khat(y[1:])
     rate = second_moment_rate(tau * np.eye(3) + kh, e)
-    dev = tensor._dev(rate)
+    dev = tensor.deviatoric_part(rate)
     return np.concatenate([[np.trace(rate) / 3.0], [dev[i, j] for i, j in _IDX]])
 
 
@@ -64,7 +64,7 @@ def closed_form(e: float, kappa0: np.ndarray, s: np.ndarray):
         decay = base ** (-6.0 * (3.0 - e) / (5.0 * (1.0 - e)))
     else:
         decay = np.exp(-96.0 * s / 5.0)
-    khat0 = tensor._dev(np.asarray(kappa0, float))
+    khat0 = tensor.deviatoric_part(np.asarray(kappa0, float))
     kappa = tau[:, None, None] * np.eye(3) + decay[:, None, None] * khat0
     return tau, kappa
 
@@ -82,7 +82,7 @@ def relax(particles, kappa0, s_end: float = 0.3, n: int = 121) -> Relaxation:
         raise ValueError(f"kappa0 must have τ(0) = tr/3 = 1 (got {np.trace(kappa0) / 3.0})")
     if np.linalg.eigvalsh(kappa0).min() < -1e-12:
         raise ValueError("kappa0 must be positive semi-definite (a second moment)")
-    kh = tensor._dev(kappa0)
+    kh = tensor.deviatoric_part(kappa0)
     y0 = np.concatenate([[1.0], [kh[i, j] for i, j in _IDX]])
     s = np.linspace(0.0, s_end, n)
     sol = solve_ivp(rhs, (0.0, s_end), y0, t_eval=s, args=(e,), method="DOP853", rtol=1e-11, atol=1e-13)

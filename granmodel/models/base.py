@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -31,10 +31,9 @@ from granmodel import registry
 from granmodel.boundaries.base import QuadratureOptions
 from granmodel.layout import NamedLayout
 
-if TYPE_CHECKING:  # the pipeline passes itself to the model's guess hooks
-    from granmodel.simulation import Simulation
-    from granmodel.solution import Solution
-    from granmodel.solvers.newton import NewtonResult
+# The pipeline passes itself ("Simulation", granmodel.simulation) to the hooks below; they return
+# "NewtonResult" (granmodel.solvers.newton) and read "Solution" (granmodel.solution).  Named in strings
+# only: models never import the pipeline.
 
 
 class ModelMismatchError(ValueError):

@@ -61,8 +61,8 @@ class Problem(BaseModel):
     @field_validator("model")
     @classmethod
     def _model_name(cls, value):
-        if value is not None:
-            registry.models[value]  # raises with the registered names
+        if value is not None and value not in registry.models:
+            raise ValueError(f"unknown model '{value}'; registered: {', '.join(registry.models)}")
         return value
 
     @field_validator("boundary", mode="before")
