@@ -154,14 +154,18 @@ def cmd_validate(args) -> int:
     from tqdm.auto import tqdm
 
     from granmodel import registry
-    from granmodel.testing import check_boundary, check_closure
+    from granmodel.testing import check_boundary, check_closure, check_model
 
-    closures = args.closures.split(",") if args.closures else list(registry.closures)
-    boundaries = args.boundaries.split(",") if args.boundaries else list(registry.boundaries)
-    jobs = [(check_closure, n) for n in closures if n] + [(check_boundary, n) for n in boundaries if n]
+    chosen = args.models or args.closures or args.boundaries
+    models = args.models.split(",") if args.models else ([] if chosen else list(registry.models))
+    closures = args.closures.split(",") if args.closures else ([] if chosen else list(registry.closures))
+    boundaries = args.boundaries.split(",") if args.boundaries else ([] if chosen else list(registry.boundaries))
+    jobs = [(check_model, n, max(1, args.examples // 5)) for n in models if n]
+    jobs += [(check_closure, n, args.examples) for n in closures if n]
+    jobs += [(check_boundary, n, args.examples) for n in boundaries if n]
     reports = []
-    for check, name in tqdm(jobs, desc="validate", disable=args.quiet):
-        reports.append(check(name, examples=args.examples, random_seed=args.seed))
+    for check, name, examples in tqdm(jobs, desc="validate", disable=args.quiet):
+        reports.append(check(name, examples=examples, random_seed=args.seed))
     for rep in reports:
         print(rep)
     failed = [r for r in reports if not r.passed]
@@ -174,11 +178,11 @@ def cmd_validate(args) -> int:
 def cmd_list(args) -> int:
     from granmodel import registry
 
-    for title, reg in (("closures", registry.closures), ("boundaries", registry.boundaries),
+    for title, reg in (("models", registry.models), ("closures", registry.closures), ("boundaries", registry.boundaries),
                        ("radial distributions", registry.radial_distributions)):
         print(f"{title} ({reg.group}):")
         for name, doc in reg.describe().items():
-            print(f"  {name:12s} {doc}")
+            print(f"  {name:18s} {doc}")
     return 0
 
 
@@ -227,14 +231,18 @@ def main(argv=None) -> int:
     p.add_argument("--plot")
     p.set_defaults(func=cmd_shear)
     p = sub.add_parser("validate", help="run the plugin invariants (granmodel.testing) on registered plugins")
+    p.add_argument("--models", help="comma-separated model names (default: all registered, with closures and "
+                   "boundaries, unless one of --models/--closures/--boundaries is given)")
     p.add_argument("--closures", help="comma-separated closure names (default: all registered)")
     p.add_argument("--boundaries", help="comma-separated boundary kinds (default: all registered)")
-    p.add_argument("--examples", type=int, default=20, help="Hypothesis examples per property")
+    p.add_argument("--examples", type=int, default=20, help=(
+        "Hypothesis examples per property (a fifth of it, at least 1, for the solved-problem checks of models)"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
-    sub.add_parser("list", help="registered closures, boundaries, radial distributions").set_defaults(func=cmd_list)
+    sub.add_parser("list", help="registered models, closures, boundaries, radial distributions").set_defaults(
+        func=cmd_list)
     sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
     args = parser.parse_args(argv)
     try:

@@ -195,3 +195,30 @@ def test_no_private_attribute_used_across_modules():
                     continue
                 offenders.append(f"{m}:{node.lineno} .{node.attr}")
     assert not offenders, offenders
+
+
+@pytest.mark.parametrize("name,examples", [("isotropic", 3), ("anisotropic", 1)])
+def test_builtin_models_pass_check_model(name, examples):
+    from granmodel.testing import check_model
+
+    report = check_model(name, examples=examples, random_seed=1)
+    assert report.passed, str(report)
+    assert not report.skipped()
+
+
+def test_check_model_catches_a_broken_model():
+    """A model declaring an output it never computes fails validation."""
+    from granmodel.models.base import Output
+    from granmodel.models.isotropic import IsotropicFreeSurface
+    from granmodel.testing import check_model
+
+    class Broken(IsotropicFreeSurface):
+        name = "broken_isotropic"
+        summary_outputs = IsotropicFreeSurface.summary_outputs + (Output("never", "a key never computed", "1"),)
+
+    registry.models.register("broken_isotropic", Broken)
+    try:
+        report = check_model("broken_isotropic", examples=1)
+    finally:
+        registry.models.unregister("broken_isotropic")
+    assert not report.passed and "summary lacks finite 'never'" in str(report)

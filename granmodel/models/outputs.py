@@ -53,6 +53,13 @@ def gauss_points(mesh: np.ndarray, order: int):
     return nodes, weights
 
 
+def slip_direction_deg(u_t: float, u_tau: float, w0: float) -> float:
+    """Direction of the floor velocity from t toward τ (degrees); 0 when the slip is below round-off of a
+    symmetric drive, 1e-12 max(T^½(0), 1)."""
+    resolved = float(np.hypot(u_t, u_tau)) > 1e-12 * max(float(w0), 1.0)
+    return float(np.degrees(np.arctan2(u_tau, u_t))) if resolved else 0.0
+
+
 class Outputs(ABC):
     """Evaluate a collocation solution X of a model at any value of its coordinate or height."""
 

@@ -189,7 +189,7 @@ def _isotropic_properties(c: IsotropicClosure):
 def _second_moment_properties(c: SecondMomentClosure):
     def parts(s):
         nu, T, Khat, L, gradT, gradKhat, e = s
-        return {"P": c.pressure_tensor(nu, T, Khat, tensor._sym(L), e),
+        return {"P": c.pressure_tensor(nu, T, Khat, tensor.symmetric_part(L), e),
                 "Gamma": c.source_of_second_moment(nu, T, Khat, L, e),
                 "Q": c.flux_of_second_moment(nu, T, gradT, gradKhat, e)}
 
@@ -235,7 +235,7 @@ def _solved_properties(closure: str, boundary_kind: str | None, second_moment: b
     """Properties every correct solved bed has, for the isotropic (Chapter 5) and the second-moment
     (Chapters 4/6) models alike: a converged solve, the integral identities, positive temperatures and
     densities, and the phase symmetries of the vibration."""
-    from granmodel import solve
+    from granmodel.simulation import solve  # the public granmodel.solve (not via the package: no cycle)
 
     cache = {}  # the properties draw the same problems (same seed): solve each once
 

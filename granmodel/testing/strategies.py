@@ -232,7 +232,7 @@ def local_states(draw):
     T = draw(st.floats(0.1, 5.0))
     e = draw(st.floats(0.3, 1.0))
     m = np.array(draw(st.lists(_unit, min_size=9, max_size=9))).reshape(3, 3)
-    Khat = 0.2 * T * tensor._dev(tensor._sym(m))
+    Khat = 0.2 * T * tensor.deviatoric_part(tensor.symmetric_part(m))
     L = np.array(draw(st.lists(_unit, min_size=9, max_size=9))).reshape(3, 3)
     gradT = np.array(draw(st.lists(_unit, min_size=3, max_size=3)))
     g = np.array(draw(st.lists(_unit, min_size=27, max_size=27))).reshape(3, 3, 3)

@@ -18,6 +18,7 @@ from granmodel.models.outputs import (
     VELOCITY,
     Outputs,
     gauss_points,
+    slip_direction_deg,
 )
 
 _GL = np.polynomial.legendre.leggauss(12)
@@ -252,6 +253,7 @@ class AnisotropicOutputs(Outputs):
         out = {"T_sqrt_base": f["w"][0], "T_sqrt_top": f["w"][1], "T_base": f["T"][0], "T_top": f["T"][1],
                "nu_base": f["nu"][0], "nu_max": f["nu"][2], "beta_d": heights[0], "beta": heights[1],
                "u_t": f["u_t"][0], "u_tau": f["u_tau"][0], "slip": np.hypot(f["u_t"][0], f["u_tau"][0]),
+               "slip_direction_deg": slip_direction_deg(f["u_t"][0], f["u_tau"][0], f["w"][0]),
                "q_base": f["q"][0], "mass_flow_t": flow[0], "mass_flow_tau": flow[1],
                "nu_truncation": self.top_volume_fraction()}
         for name in ("T_n", "T_t", "T_tau", "u_t", "u_tau"):

@@ -11,6 +11,7 @@ from granmodel.models.outputs import (
     MASS_FRACTION_HEIGHT,
     Outputs,
     gauss_points,
+    slip_direction_deg,
 )
 
 __all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "IsotropicOutputs"]
@@ -116,7 +117,6 @@ class IsotropicOutputs(Outputs):
         z = self.height(np.array([x_peak, MASS_FRACTION_HEIGHT]))
         u = np.asarray(self.base["u"]).ravel()
         slip = float(np.hypot(u[0], u[1]))
-        resolved = slip > 1e-12 * max(float(w[0]), 1.0)  # below: round-off of a symmetric drive
         return {
             "T_sqrt_base": float(w[0]), "T_sqrt_top": float(w[1]),
             "T_base": float(w[0] ** 2), "T_top": float(w[1] ** 2),
@@ -124,7 +124,7 @@ class IsotropicOutputs(Outputs):
             "beta_d": float(z[0]), "beta": float(z[1]),
             "u_t": float(u[0]), "u_tau": float(u[1]),
             "slip": slip,
-            "slip_direction_deg": float(np.degrees(np.arctan2(u[1], u[0]))) if resolved else 0.0,
+            "slip_direction_deg": slip_direction_deg(u[0], u[1], float(w[0])),
             "q_base": float(q[0]),
         }
 
