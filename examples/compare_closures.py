@@ -4,8 +4,7 @@ python examples/compare_closures.py   (about a minute; the table is in docs/reco
 """
 from pathlib import Path
 
-from granmodel.parameters.problem import Problem
-from granmodel.simulation import solve
+from granmodel import Problem, solve
 
 BASE = Problem.from_file(Path(__file__).with_name("fig6_driven.yaml")).replace("vibration.phase_nt_deg", 90.0)
 CASES = {  # label → changes of the base case (m_t = 5, e = e_w = .9, E = 4, square Δ = .22)

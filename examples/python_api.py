@@ -1,8 +1,6 @@
 """Compose a problem in Python, solve it, sweep θ with warm starts, and plot."""
-from granmodel.parameters.problem import Problem
+from granmodel import Problem, solve, sweep
 from granmodel.plotting import plot_profiles, plot_sweep
-from granmodel.simulation import solve
-from granmodel.studies.sweep import sweep
 
 problem = Problem.model_validate({
     "closure": "isotropic",

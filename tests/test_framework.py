@@ -222,3 +222,34 @@ def test_check_model_catches_a_broken_model():
     finally:
         registry.models.unregister("broken_isotropic")
     assert not report.passed and "summary lacks finite 'never'" in str(report)
+
+
+FORBIDDEN = {  # docs/architecture.md, "Folders and their rules"
+    "granmodel.layout": ("granmodel.",),
+    "granmodel.parameters": ("granmodel.models", "granmodel.discretisation", "granmodel.solvers",
+                             "granmodel.simulation"),
+    "granmodel.geometry": ("granmodel.models", "granmodel.discretisation", "granmodel.solvers", "granmodel.simulation"),
+    "granmodel.closures": ("granmodel.models", "granmodel.discretisation", "granmodel.solvers", "granmodel.simulation"),
+    "granmodel.boundaries": ("granmodel.models", "granmodel.discretisation", "granmodel.solvers",
+                             "granmodel.simulation"),
+    "granmodel.models": ("granmodel.simulation", "granmodel.studies", "granmodel.cli", "granmodel.figures"),
+    "granmodel.discretisation": ("granmodel.models.isotropic", "granmodel.models.anisotropic", "granmodel.simulation"),
+    "granmodel.solvers": ("granmodel.models", "granmodel.simulation"),
+    "granmodel.simulation": ("granmodel.studies", "granmodel.cli", "granmodel.figures",
+                             "granmodel.models.isotropic", "granmodel.models.anisotropic"),
+    "granmodel.solution": ("granmodel.studies", "granmodel.cli", "granmodel.figures", "granmodel.models"),
+    "granmodel.studies": ("granmodel.cli", "granmodel.figures"),
+    "granmodel.testing": ("granmodel.cli", "granmodel.figures"),
+}
+
+
+def test_folders_respect_the_architecture():
+    modules = _modules()
+    broken = []
+    for m, path in modules.items():
+        for owner, banned in FORBIDDEN.items():
+            if m == owner or m.startswith(owner + "."):
+                broken += [f"{m} imports {dep}" for dep in _imports(path, modules)
+                           if any(dep == b or dep.startswith(b.rstrip(".") + ".") or (b.endswith(".") and
+                                  dep.startswith(b)) for b in banned) and not dep.startswith(owner)]
+    assert not broken, broken
