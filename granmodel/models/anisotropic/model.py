@@ -41,7 +41,7 @@ from granmodel.closures.tensor import as_sx
 from granmodel.discretisation.meshes import zeta_mesh
 from granmodel.layout import NamedLayout, deviator_from_pairs, trace_and_deviator
 from granmodel.models.anisotropic import components as comp
-from granmodel.models.anisotropic.outputs import PROFILES, SUMMARY, AnisotropicOutputs
+from granmodel.models.anisotropic.outputs import KHAT, PROFILES, SUMMARY, AnisotropicOutputs
 from granmodel.models.base import Coordinate, Model
 from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
 from granmodel.models.outputs import TOP_VOLUME_FRACTION
@@ -103,6 +103,7 @@ class AnisotropicFreeSurface(Model):
         """ν(λ) and 1 − ν/ν_m: the logit map of :func:`granmodel.models.common.logit_packing`."""
         return logit_packing(self.closure.packing_limit, lam)
 
+    GRADIENTS = NamedLayout([("dw_dz", 1), ("dkhat_dz", 5)])  # d/dz of w and of K̂ (DEVIATORIC_PAIRS order)
     LOCAL = NamedLayout([("m_t", 1), ("e", 1), ("cos_phi", 1), ("sin_phi", 1)])
 
     def local_parameters(self, p):
@@ -131,10 +132,11 @@ class AnisotropicFreeSurface(Model):
         T = w * w
         a = Y["a"]  # K̂/T in DEVIATORIC_PAIRS order (22, 33, 12, 13, 23)
         nu, free = self.packing(lam)
-        dU, grads = ca.SX.sym("dU", 2), ca.SX.sym("g", 6)  # du/dz; d(w, K̂ in DEVIATORIC_PAIRS order)/dz
-        state = {"nu": nu, "w": w, "khat22": T * a[0], "khat33": T * a[1], "k12": T * a[2], "k13": T * a[3],
-                 "k23": T * a[4], "dut": dU[0], "dutau": dU[1], "dw": grads[0], "dkhat22": grads[1],
-                 "dkhat33": grads[2], "dk12": grads[3], "dk13": grads[4], "dk23": grads[5]}
+        dU, grads = ca.SX.sym("dU", 2), ca.SX.sym("g", self.GRADIENTS.size)  # du/dz; GRADIENTS
+        G = self.GRADIENTS.unpack(grads)
+        state = {"nu": nu, "w": w, "dut": dU[0], "dutau": dU[1], "dw": G["dw_dz"],
+                 **{name: T * a[k] for k, name in enumerate(KHAT)},
+                 **{f"d{name}": G["dkhat_dz"][k] for k, name in enumerate(KHAT)}}
         c = comp.components(self.closure, state, e, free)
         shear = ca.vertcat(c["S_nt"], c["S_ntau"])
         target = ca.vertcat(-sin_phi * m_t * eps, 0.0)  # (4.1), (4.3) integrated from the top
@@ -165,8 +167,9 @@ class AnisotropicFreeSurface(Model):
         w = ca.exp(Y["ln_w"])
         T = w * w
         eps = ca.exp(-zeta)
-        dlnw = h * g[0] / w
-        da = ca.vertcat(*[h * (g[k + 1] / T - 2.0 * Y["a"][k] * g[0] / w) for k in range(5)])
+        G = self.GRADIENTS.unpack(g)
+        dlnw = h * G["dw_dz"] / w
+        da = h * (G["dkhat_dz"] / T - 2.0 * Y["a"] * G["dw_dz"] / w)
         f = Y["f"]
         df = h * rate / (w * eps * eps) - f * dlnw + 2.0 * f
         return ca.vertcat(dlnw, da, h * du, df)

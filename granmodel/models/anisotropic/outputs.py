@@ -105,7 +105,8 @@ class AnisotropicOutputs(Outputs):
         du, g, _, _ = self._local(zeta, y, lam)
         q = (w * np.exp(-2.0 * zeta))[:, None] * Y["f"]  # [tr, q̂22, q̂33, q12, q13, q23]
         out = {"nu": nu, "free": free, "w": w, "T": T, "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
-               "du_t_dz": du[:, 0], "du_tau_dz": du[:, 1], "dT_dz": 2.0 * w * g[:, 0], "q": q[:, 0],
+               "du_t_dz": du[:, 0], "du_tau_dz": du[:, 1],
+               "dT_dz": 2.0 * w * self.model.GRADIENTS.unpack(g)["dw_dz"], "q": q[:, 0],
                "fluxes": q, "khat11": -k["khat22"] - k["khat33"], **k}
         out["T_t"], out["T_tau"], out["T_n"] = T + out["khat11"], T + k["khat22"], T + k["khat33"]
         tr = q[:, 0]
