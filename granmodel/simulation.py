@@ -108,7 +108,7 @@ class Simulation:
         if self.problem.particles.restitution == 1.0 and self.setup.boundary.restitution == 1.0:
             raise NoSteadyStateError("particles.restitution = boundary.restitution = 1: nothing dissipates the "
                                      "energy supplied by the vibration, so no steady state exists")
-        x0 = None if warm_start is None else self.model.warm_state(self, warm_start)
+        x0 = self._warm_unknowns(warm_start)
         result = None if x0 is None else self.newton(x0)
         if result is None or not result.converged:
             result = self._cold_solve()
@@ -134,6 +134,16 @@ class Simulation:
                 deeper.solver.wall_time_s += sol.solver.wall_time_s
                 return deeper
         return sol
+
+    def _warm_unknowns(self, warm_start: Solution | None):
+        """A previous solution of the same model: its unknowns as they are on the same mesh, else the
+        model's interpolation onto this one; None for no warm start or another model's solution."""
+        d = None if warm_start is None else warm_start.discrete
+        if d is None or d.model != self.model_cls.name:
+            return None
+        if len(d.unknowns) == self.compiled.n_unknowns and np.array_equal(d.mesh, self.compiled.mesh):
+            return d.unknowns
+        return self.model.warm_state(self, warm_start)
 
     def _cold_solve(self) -> NewtonResult:
         result = self.model.cold_start(self)

@@ -187,7 +187,8 @@ class Model(ABC):
 
     @abstractmethod
     def warm_state(self, sim: "Simulation", solution: "Solution"):
-        """Unknowns on ``sim``'s discretisation from a previous solution, or None if it cannot be used."""
+        """Unknowns on ``sim``'s discretisation from a previous solution of this model on another mesh
+        (the pipeline reuses the unknowns as they are on the same mesh), or None if it cannot be used."""
 
     # --- optional hooks (defaults suit a horizontal bed) -----------------------------------------
     def degenerate(self, setup: ProblemSetup) -> str | None:

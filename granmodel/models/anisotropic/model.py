@@ -299,11 +299,7 @@ class AnisotropicFreeSurface(Model):
         return None
 
     def warm_state(self, sim, solution):
-        d = solution.discrete
-        if d is None or d.model != self.name:
-            return None
-        if len(d.unknowns) == sim.compiled.n_unknowns and np.array_equal(d.mesh, sim.compiled.mesh):
-            return d.unknowns
+        """The previous solution's states and λ interpolated onto this mesh (and truncation)."""
         return self.pack_profile(sim.compiled, solution.warm_start_fields)
 
     def compact_profiles(self, setup, z):

@@ -223,12 +223,7 @@ class IsotropicFreeSurface(Model):
         return self.pack_profile(sim.compiled, lambda x: (np.full_like(x, w), np.interp(x, xs, q_of_x)), m_t, e)
 
     def warm_state(self, sim, solution):
-        """The previous unknowns as they are on the same mesh, else its (w, q) interpolated."""
-        d = solution.discrete
-        if d is None or d.model != self.name:
-            return None
-        if len(d.unknowns) == sim.compiled.n_unknowns and np.array_equal(d.mesh, sim.compiled.mesh):
-            return d.unknowns
+        """The previous solution's (w, q) interpolated onto this mesh."""
         return self.pack_profile(sim.compiled, solution.warm_start_fields, sim.problem.bed.mass_holdup,
                                  sim.problem.particles.restitution)
 
