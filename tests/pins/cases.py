@@ -60,6 +60,15 @@ def cases() -> dict[str, dict]:
         "aniso_inclined_5deg": _with(driven, bed__inclination_deg=5.0),
         # dense-limit closure (α = β = 1)
         "dense_fig6_driven": _with(driven, closure="dense"),
+        # the third vibration kind: a given β tensor (t, τ, n), oblique and with a t–n correlation
+        "iso_tensor_beta": _with(fig51, vibration={"beta": [[1.2, 0.1, 0.6], [0.1, 0.4, 0.0], [0.6, 0.0, 2.0]]}),
+        "aniso_tensor_beta": _with(driven, vibration={"beta": [[1.2, 0.1, 0.6], [0.1, 0.4, 0.0], [0.6, 0.0, 2.0]]}),
+        # plugins shipped in plugins/ (installed by the test command): a model, a closure, a boundary
+        "sheared_inclined_5deg": _with(driven, model="sheared_isotropic", closure="isotropic",
+                                       bed__inclination_deg=5.0),
+        "iso_carnahan_starling": _with(fig51, closure="isotropic_cs", vibration__theta_deg=54.74),
+        "iso_random_array": _with(fig51, boundary={"kind": "random_array", "mean_spacing": 0.3, "size_ratio": 1.0,
+                                                   "restitution": 0.9}, vibration__theta_deg=54.74),
     }
 
 

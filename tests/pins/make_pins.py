@@ -1,10 +1,12 @@
-"""Rewrite tests/pins/pins.json from fresh solves: ``python -m tests.pins.make_pins``.
-
-Run it only when a change to the numbers is intended, and say why in the commit.
+"""Pin new cases: ``python -m tests.pins.make_pins`` solves the cases of tests/pins/cases.py that
+pins.json does not hold yet and adds them, leaving every existing pin as it is; ``--all`` re-solves
+and rewrites every pin.  Use ``--all`` only when a change to the numbers is intended, and say why in
+the commit.
 """
 from __future__ import annotations
 
 import json
+import sys
 import tempfile
 from pathlib import Path
 
@@ -27,8 +29,13 @@ def record(name: str) -> dict:
             "flags": [f.split(":")[0] for f in sol.flags]}
 
 
-def main() -> None:
-    data = {name: record(name) for name in cases()}
+def main(argv=None) -> None:
+    everything = "--all" in (sys.argv[1:] if argv is None else argv)
+    data = {} if everything or not PINS.exists() else json.loads(PINS.read_text())
+    for name in cases():
+        if name not in data:
+            data[name] = record(name)
+            print(f"pinned {name}")
     with tempfile.NamedTemporaryFile("w", dir=PINS.parent, delete=False, suffix=".tmp") as fh:
         json.dump(data, fh, indent=1)
     Path(fh.name).chmod(0o644)
