@@ -13,13 +13,23 @@ distributions), ``Model`` (the base class of a model plugin), ``NewtonSolver`` (
 """
 from granmodel import registry
 from granmodel.discretisation.cache import CompiledCache
-from granmodel.models.base import Model, ModelMismatchError
+from granmodel.errors import (
+    GranmodelError,
+    InputError,
+    ModelMismatchError,
+    NoSteadyStateError,
+    NotConvergedError,
+    OutputError,
+    UnknownPluginError,
+)
+from granmodel.models.base import Model
 from granmodel.parameters.problem import Problem
-from granmodel.simulation import NoSteadyStateError, Simulation, solve
+from granmodel.simulation import Simulation, solve
 from granmodel.solution import Solution
 from granmodel.solvers.newton import NewtonSolver
 from granmodel.studies.sweep import maximise, sweep
 
 __version__ = "0.1.0"
-__all__ = ["CompiledCache", "Model", "ModelMismatchError", "NewtonSolver", "NoSteadyStateError", "Problem",
-           "Simulation", "Solution", "maximise", "registry", "solve", "sweep", "__version__"]
+__all__ = ["CompiledCache", "GranmodelError", "InputError", "Model", "ModelMismatchError", "NewtonSolver",
+           "NoSteadyStateError", "NotConvergedError", "OutputError", "Problem", "Simulation", "Solution",
+           "UnknownPluginError", "maximise", "registry", "solve", "sweep", "__version__"]

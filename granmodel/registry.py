@@ -10,11 +10,10 @@ from collections.abc import Mapping
 from importlib.metadata import entry_points
 
 
-class UnknownPluginError(KeyError):
-    """A name that no installed plugin registers."""
+from granmodel.errors import UnknownPluginError
 
-    def __str__(self) -> str:  # KeyError would quote the message
-        return str(self.args[0])
+__all__ = ["Registry", "UnknownPluginError", "boundaries", "closures", "model_name", "models",
+           "radial_distributions"]
 
 
 class Registry(Mapping):

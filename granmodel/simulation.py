@@ -21,6 +21,7 @@ import numpy as np
 
 from granmodel import registry
 from granmodel.discretisation.cache import CompiledCache, default_cache
+from granmodel.errors import NoSteadyStateError
 from granmodel.models.base import ProblemSetup
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
 from granmodel.parameters.problem import Problem
@@ -29,10 +30,6 @@ from granmodel.solvers.continuation import geometric_continuation
 from granmodel.solvers.newton import NewtonResult, NewtonSolver
 
 MASS_CONTINUATION_START = 1.0  # m_t of the first, shallow bed of the m_t continuation
-
-
-class NoSteadyStateError(ValueError):
-    """The inputs admit no steady thermalised state (e.g. no dissipation anywhere)."""
 
 
 class Simulation:

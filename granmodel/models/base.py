@@ -29,15 +29,12 @@ import numpy as np
 
 from granmodel import registry
 from granmodel.boundaries.base import QuadratureOptions
+from granmodel.errors import ModelMismatchError
 from granmodel.layout import NamedLayout
 
 # The pipeline passes itself ("Simulation", granmodel.simulation) to the hooks below; they return
 # "NewtonResult" (granmodel.solvers.newton) and read "Solution" (granmodel.solution).  Named in strings
 # only: models never import the pipeline.
-
-
-class ModelMismatchError(ValueError):
-    """A problem that the chosen model cannot solve (closure capabilities, inputs outside its range)."""
 
 
 @dataclass(frozen=True)
