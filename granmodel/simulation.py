@@ -21,7 +21,7 @@ import numpy as np
 
 from granmodel import registry
 from granmodel.discretisation.cache import CompiledCache, default_cache
-from granmodel.errors import NoSteadyStateError
+from granmodel.errors import NoSteadyStateError, NotConvergedError
 from granmodel.models.base import ProblemSetup
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
 from granmodel.parameters.problem import Problem
@@ -85,7 +85,7 @@ class Simulation:
         """
         target = self.problem.bed.mass_holdup
         m = min(start, 0.5 * target)
-        first = self.newton(self.model.initial_guess(self, m), self.parameters_with(m_t=m), fast=False)
+        first = self._guess_and_solve(m, self.parameters_with(m_t=m))
         res, reached, steps = geometric_continuation(
             lambda x, value: self.newton(x, self.parameters_with(m_t=value)), first, m, target,
             factor=2.0, regrow=lambda f: min(2.0, f ** 1.5), min_factor=1.001, max_steps=200)
@@ -93,7 +93,10 @@ class Simulation:
             res.method, res.message = f"{res.method} + m_t continuation ({steps} steps)", ""
             return res
         res.converged = False
-        res.message = f"m_t continuation stopped at m_t = {reached:.6g} of {target:.6g}"
+        if not first.converged:
+            res.message = f"m_t continuation could not start at m_t = {m:.6g}: {first.message}"
+        else:
+            res.message = f"m_t continuation stopped at m_t = {reached:.6g} of {target:.6g}"
         return res
 
     # --- the pipeline --------------------------------------------------------------------------
@@ -142,10 +145,19 @@ class Simulation:
             return d.unknowns
         return self.model.warm_state(self, warm_start)
 
+    def _guess_and_solve(self, mass_holdup: float | None = None, p=None) -> NewtonResult:
+        """Damped Newton from the model's initial guess; a guess that cannot be built is a failed attempt
+        (its reason in the message), not an exception."""
+        try:
+            x0 = self.model.initial_guess(self, mass_holdup)
+        except NotConvergedError as exc:
+            return NewtonResult(None, False, 0, np.inf, "initial guess", str(exc))
+        return self.newton(x0, p, fast=False)
+
     def _cold_solve(self) -> NewtonResult:
         result = self.model.cold_start(self)
         if result is None:
-            result = self.newton(self.model.initial_guess(self), fast=False)
+            result = self._guess_and_solve()
         if not result.converged:
             second = self.model.fallback(self)
             if second is not None:
@@ -182,6 +194,8 @@ class Simulation:
         return self.model.summary_outputs, self.model.profile_outputs
 
     def _package(self, result: NewtonResult, t0: float) -> Solution:
+        if result.x is None:
+            return self._no_solution(result, t0)
         X = result.x.copy()
         out = self.model.outputs(self.compiled, X, self.p, self.setup)
         summary = out.summary()
@@ -208,6 +222,15 @@ class Simulation:
         discrete = Discrete(self.model_cls.name, self.compiled.mesh.copy(), X, dict(self.model.structure))
         return Solution(self.problem, self.model_cls.name, summary, report, flags, outputs=out, discrete=discrete,
                         outputs_declared=self._declared())
+
+    def _no_solution(self, result: NewtonResult, t0: float) -> Solution:
+        """Nothing to evaluate (no guess could be built): every declared output NaN, not converged."""
+        summary = {o.name: float("nan") for o in self.model.summary_outputs}
+        summary.update({"converged": False, "state": "failed"})
+        report = SolverReport(False, result.iterations, float("inf"), 0, self.compiled.n_intervals,
+                              self.compiled.degree, result.method, time.perf_counter() - t0, message=result.message)
+        return Solution(self.problem, self.model_cls.name, summary, report, [f"not converged: {result.message}"],
+                        profiles={}, identities={}, outputs_declared=self._declared())
 
     def _error_estimate(self, out, summary: dict) -> float:
         """The model's error measure between this solution and the solve on half the intervals."""

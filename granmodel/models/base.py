@@ -180,7 +180,9 @@ class Model(ABC):
 
     @abstractmethod
     def initial_guess(self, sim: "Simulation", mass_holdup: float | None = None) -> np.ndarray:
-        """Cold-start unknowns (for the bed of ``mass_holdup`` if given, for continuation)."""
+        """Cold-start unknowns (for the bed of ``mass_holdup`` if given, for continuation).  Raises
+        :class:`~granmodel.errors.NotConvergedError` if no guess can be built (e.g. the solve it starts
+        from did not converge): the pipeline then tries the fallback, and else reports not converged."""
 
     @abstractmethod
     def warm_state(self, sim: "Simulation", solution: "Solution"):

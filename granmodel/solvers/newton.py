@@ -15,6 +15,7 @@ neighbour's Jacobian); a fresh solver starts from none, so a solve never depends
 """
 from __future__ import annotations
 
+import warnings
 import weakref
 from dataclasses import dataclass, field
 
@@ -133,8 +134,10 @@ def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:
             return NewtonResult(x, True, it - 1, res, "damped-newton", history=history)
         r_now, J = problem.residual_and_jacobian(x, p)
         try:
-            step = spla.spsolve(J, -r_now)
-        except RuntimeError as exc:  # singular factorisation
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", spla.MatrixRankWarning)  # exactly singular: a failed step
+                step = spla.spsolve(J, -r_now)
+        except (RuntimeError, spla.MatrixRankWarning) as exc:  # singular factorisation
             return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history)
         if not np.all(np.isfinite(step)):
             return NewtonResult(x, False, it, res, "damped-newton", "singular Jacobian", history)

@@ -39,6 +39,7 @@ from granmodel.boundaries import transfer
 from granmodel.closures.base import ClosureSpec
 from granmodel.closures.tensor import as_sx
 from granmodel.discretisation.meshes import zeta_mesh
+from granmodel.errors import NotConvergedError
 from granmodel.layout import NamedLayout, deviator_from_pairs, trace_and_deviator
 from granmodel.models.anisotropic import components as comp
 from granmodel.models.anisotropic.outputs import KHAT, PROFILES, SUMMARY, AnisotropicOutputs
@@ -243,7 +244,7 @@ class AnisotropicFreeSurface(Model):
         m_t = sim.problem.bed.mass_holdup if mass_holdup is None else mass_holdup
         iso = self.isotropic_counterpart(sim, m_t)
         if not iso.converged:
-            raise RuntimeError(f"isotropic initial guess did not converge: {iso.solver.message}")
+            raise NotConvergedError(f"isotropic initial guess (m_t = {m_t:g}) did not converge: {iso.solver.message}")
         u = (iso.summary["u_t"], iso.summary["u_tau"])
         z_plateau = 4.0  # above: f at its dilute plateau (q/(1 − x)² is round-off there)
         c = iso.evaluate_mass(("T_sqrt", "q"), np.array([1.0 - np.exp(-z_plateau)]))
