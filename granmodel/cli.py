@@ -4,10 +4,21 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import traceback
 from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
+
+EXIT_OK, EXIT_INPUT, EXIT_FLAGGED, EXIT_IO, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    ok: every result converged (or is an exact compact bed)
+  {EXIT_INPUT}    input error: a bad config, field, value or option (the message names it), no steady state
+  {EXIT_FLAGGED}    a result did not converge, or converged with a model limit exceeded (status "flagged"),
+       or a sweep point failed; the results are still printed and written
+  {EXIT_IO}    I/O error: an output could not be written (an existing file there is unchanged)
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C); a sweep prints and writes the points finished so far
+Errors are one line plus a hint; --debug shows the traceback."""
 
 SUMMARY_KEYS = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau", "converged"]
 ANISOTROPIC_KEYS = ["T_n_base", "T_t_base", "T_tau_base", "u_t_top", "u_tau_top", "mass_flow_t", "mass_flow_tau"]
@@ -25,14 +36,35 @@ def _print_summary(sol) -> None:
     rep = sol.solver
     print(f"  solver: {rep.method}, {rep.iterations} iterations, residual {rep.residual:.2e}, "
           f"{rep.mesh_intervals}x{rep.degree} mesh, error estimate {rep.error_estimate}, {rep.wall_time_s:.3f} s")
-    for flag in sol.flags:
+    for flag in sol.flags + [n for n in sol.limit_notes if n not in sol.flags]:
         print(f"  flag: {flag}")
+    print(f"  status: {sol.status}")
 
 
 def _load(config):
+    from pydantic import ValidationError
+
+    from granmodel.errors import GranmodelError, InputError
     from granmodel.parameters.problem import Problem
 
-    return Problem.from_file(config)
+    try:
+        return Problem.from_file(config)
+    except (GranmodelError, ValidationError):
+        raise
+    except OSError as exc:
+        raise InputError(f"cannot read config {config}: {exc.strerror or exc}") from exc
+    except Exception as exc:  # a malformed YAML / JSON / TOML file
+        mark = getattr(exc, "problem_mark", None)
+        if mark is not None:  # YAML: the problem and where
+            first = f"{getattr(exc, 'problem', None) or 'syntax error'} at line {mark.line + 1}, column {mark.column + 1}"
+        else:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"cannot parse config {config}: {first}") from exc
+
+
+def _exit_for(statuses) -> int:
+    """0 if every status is converged/compact, else 2 (not converged or flagged)."""
+    return EXIT_OK if all(s in ("converged", "compact") for s in statuses) else EXIT_FLAGGED
 
 
 def _solve_and_write(problem, json_out, plot_out, label) -> int:
@@ -47,7 +79,7 @@ def _solve_and_write(problem, json_out, plot_out, label) -> int:
     if plot_out:
         plot_profiles([sol], [label], plot_out)
         print(f"  wrote {plot_out}")
-    return 0 if sol.converged else 2
+    return _exit_for([sol.status])
 
 
 def cmd_demo(args) -> int:
@@ -78,30 +110,42 @@ def cmd_sweep(args) -> int:
 
     result = sweep(_load(args.config), args.field, _parse_values(args.values), progress=not args.quiet)
     table = result.table()
-    keys = [k for k in _keys(table) if k != "converged"]
-    print(" ".join(f"{k:>12s}" for k in [args.field] + keys + ["converged"]))
-    for i, v in enumerate(result.values):
+    keys = [k for k in _keys(table) if k in table and k != "converged"]
+    print(" ".join(f"{k:>12s}" for k in [args.field] + keys + ["status"]))
+    for i, v in enumerate(result.done):
         row = [v] + [table[k][i] for k in keys]
-        print(" ".join(f"{x:12.6g}" for x in row), bool(table["converged"][i]))
+        print(" ".join(f"{x:12.6g}" for x in row), table["status"][i])
+    for v, s in zip(result.done, result.solutions):
+        if s.status in ("not_converged", "flagged"):
+            why = s.solver.message if s.summary.get("state") == "failed" else "; ".join(
+                (s.limit_notes or [f for f in s.flags if f.startswith("not converged")]) or [s.solver.message])
+            print(f"  {args.field} = {v:g}: {s.status}: {why}", file=sys.stderr)
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump({"field": args.field, "table": {k: v.tolist() for k, v in table.items()},
-                       "failures": result.failures}, fh, indent=1)
-    if args.plot:
-        plot_sweep(table[args.field], {k: table[k] for k in ("T_sqrt_base", "nu_base", "beta")},
-                   args.field, "value", args.plot)
+        from granmodel.io import atomic_write_json
+
+        atomic_write_json(args.json, result.to_dict())
+        print(f"wrote {args.json} ({len(result.solutions)} of {len(result.values)} points)")
+    if args.plot and result.solutions:
+        curves = {k: np.where(table["converged"], table[k], np.nan) for k in ("T_sqrt_base", "nu_base", "beta")
+                  if k in table}
+        plot_sweep(table[args.field], curves, args.field, "value", args.plot)
+        print(f"wrote {args.plot}")
+    if result.interrupted:
+        print(f"interrupted: {result.stopped}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if result.failures:
         print(f"failed points: {result.failures}", file=sys.stderr)
-        return 2
-    return 0
+    if result.flagged:
+        print(f"flagged points (a model limit exceeded): {result.flagged}", file=sys.stderr)
+    return _exit_for(result.statuses)
 
 
 def cmd_figures(args) -> int:
     from granmodel.figures import make_figures
 
-    failures = make_figures(Path(args.out), only=args.only.split(",") if args.only else None,
-                            progress=not args.quiet)
-    return 2 if failures else 0
+    only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only is not None else None
+    failures = make_figures(Path(args.out), only=only, progress=not args.quiet)
+    return EXIT_FLAGGED if failures else EXIT_OK
 
 
 def cmd_relax(args) -> int:
@@ -115,7 +159,9 @@ def cmd_relax(args) -> int:
     print(f"e = {r.e:g}: τ(s_end) = {r.tau[-1]:.6g} (closed form {r.tau_closed[-1]:.6g}); "
           f"κ(s_end) diagonal {np.round(np.diag(r.kappa[-1]), 6).tolist()}")
     if args.json:
-        Path(args.json).write_text(json.dumps(r.to_dict(), indent=1))
+        from granmodel.io import atomic_write_json
+
+        atomic_write_json(args.json, r.to_dict())
     if args.plot:
         from granmodel.plotting import plot_sweep
 
@@ -141,7 +187,9 @@ def cmd_shear(args) -> int:
         print(f"{s.nu:8.4f} {s.R:10.6f} {s.k12:10.6f} {s.xi:10.6f} {s.eta:10.6f} "
               f"{p['p11'] / p['p22']:10.6f} {p['p33'] / p['p22']:10.6f} {s.converged}")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1, default=float))
+        from granmodel.io import atomic_write_json
+
+        atomic_write_json(args.json, rows)
     if args.plot:
         from granmodel.plotting import plot_sweep
 
@@ -171,7 +219,9 @@ def cmd_validate(args) -> int:
     failed = [r for r in reports if not r.passed]
     print(f"{len(reports) - len(failed)} passed, {len(failed)} failed")
     if args.json:
-        Path(args.json).write_text(json.dumps([r.to_dict() for r in reports], indent=1))
+        from granmodel.io import atomic_write_json
+
+        atomic_write_json(args.json, [r.to_dict() for r in reports])
     return 1 if failed else 0
 
 
@@ -193,9 +243,80 @@ def cmd_schema(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors as input errors: one line, a hint, exit 1 (not argparse's 2,
+    which here means "not converged / flagged")."""
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        print(f"error: {message}\nhint: {self.prog} --help", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT)
+
+
+HINTS = {  # exception class name -> hint
+    "ValidationError": "check the config against 'granmodel schema'",
+    "InputError": "fix the named field or option ('granmodel <command> --help', 'granmodel schema')",
+    "UnknownPluginError": "'granmodel list' shows the installed models, closures and boundaries",
+    "ModelMismatchError": "choose a closure / model pair that fits ('granmodel list')",
+    "NoSteadyStateError": "the inputs admit no steady state: e.g. make a restitution coefficient < 1",
+    "NotConvergedError": "try a warm start, a finer mesh (solver.mesh_intervals) or more iterations",
+    "OutputError": "check that the output folder exists and is writable and that the disk has space",
+}
+
+
+def _validation_message(exc) -> str:
+    errors = exc.errors()
+    parts = [f"{'.'.join(str(x) for x in e['loc']) or '(top)'}: {e['msg']}" for e in errors[:3]]
+    more = f" (+{len(errors) - 3} more)" if len(errors) > 3 else ""
+    return "invalid problem: " + "; ".join(parts) + more
+
+
+def _classify(exc: BaseException) -> tuple:
+    """(exit code, message, hint) of an exception that ended a command."""
+    from pydantic import ValidationError
+
+    from granmodel.errors import InputError, NoSteadyStateError, NotConvergedError, OutputError
+
+    name = type(exc).__name__
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED, "interrupted", "existing output files are unchanged"
+    if isinstance(exc, ValidationError):
+        return EXIT_INPUT, _validation_message(exc), HINTS["ValidationError"]
+    if isinstance(exc, OutputError):
+        return EXIT_IO, str(exc), HINTS["OutputError"]
+    if isinstance(exc, NotConvergedError):
+        return EXIT_FLAGGED, str(exc), HINTS["NotConvergedError"]
+    if isinstance(exc, (InputError, NoSteadyStateError)):
+        if str(exc).startswith(("cannot read config", "cannot parse config")):
+            return EXIT_INPUT, str(exc), "check the path and the YAML / JSON / TOML syntax of the config"
+        return EXIT_INPUT, str(exc), HINTS.get(name, HINTS["InputError"])
+    if isinstance(exc, OSError):
+        where = f": {exc.filename}" if exc.filename else ""
+        return EXIT_IO, f"{exc.strerror or exc}{where}", HINTS["OutputError"]
+    if isinstance(exc, KeyError):
+        return EXIT_INPUT, str(exc.args[0]) if exc.args else name, HINTS["InputError"]
+    if isinstance(exc, (ValueError, TypeError, NotImplementedError)):
+        return EXIT_INPUT, str(exc) or name, HINTS["InputError"]
+    if isinstance(exc, (RuntimeError, ArithmeticError)):
+        return EXIT_FLAGGED, f"the solve failed: {exc}", HINTS["NotConvergedError"]
+    return EXIT_INPUT, f"internal error: {name}: {exc}", "rerun with --debug and report the traceback"
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="granmodel", description=__doc__)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of an error")
+    parser = _Parser(prog="granmodel", description=__doc__, epilog=EXIT_CODES,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", default=False, help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_parser = sub.add_parser
+
+    def add_parser(name, **kwargs):  # every command: the shared --debug, the exit codes in its help
+        return _add_parser(name, parents=[common], epilog=EXIT_CODES,
+                           formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
+
+    sub.add_parser = add_parser
     p = sub.add_parser("demo", help="solve the built-in default example")
     p.add_argument("--out", default="granmodel-demo", help="output folder for demo.json and demo.png")
     p.set_defaults(func=cmd_demo)
@@ -244,12 +365,18 @@ def main(argv=None) -> int:
     sub.add_parser("list", help="registered models, closures, boundaries, radial distributions").set_defaults(
         func=cmd_list)
     sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (1, printed by _Parser.error)
+        return exc.code if isinstance(exc.code, int) else EXIT_INPUT
     try:
         return args.func(args)
-    except (ValueError, KeyError, FileNotFoundError, NotImplementedError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+    except (Exception, KeyboardInterrupt) as exc:  # the one error path: a line and a hint, no traceback
+        if getattr(args, "debug", False):
+            traceback.print_exc()
+        code, message, hint = _classify(exc)
+        print(f"error: {message}\nhint: {hint}", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

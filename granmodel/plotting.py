@@ -9,7 +9,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from granmodel.io import atomic_savefig  # noqa: E402
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT  # noqa: E402
+
+
+def save(fig, path, dpi: int = 120) -> None:
+    """Write ``fig`` to ``path`` atomically (an existing file is replaced only by a complete one) and
+    close it, also when the write fails (:class:`~granmodel.errors.OutputError`)."""
+    try:
+        atomic_savefig(fig, path, dpi=dpi)
+    finally:
+        plt.close(fig)
 
 
 def _profile_axis(ax, solutions, labels, key, xlabel, z_max):
@@ -38,8 +48,7 @@ def plot_profiles(solutions, labels, path=None, title: str = ""):
                  fontsize=9)
     fig.tight_layout()
     if path:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        save(fig, path)
     return fig
 
 
@@ -58,8 +67,7 @@ def plot_profile_panels(solutions, labels, keys, path=None, title: str = ""):
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     if path:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        save(fig, path)
     return fig
 
 
@@ -77,6 +85,5 @@ def plot_sweep(x, curves: dict, xlabel: str, ylabel: str, path=None, title: str 
         ax.set_title(textwrap.fill(title, 70), fontsize=8)
     fig.tight_layout()
     if path:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        save(fig, path)
     return fig

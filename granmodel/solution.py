@@ -6,11 +6,21 @@ the evaluation methods; nothing here, and nothing a user calls, reaches into a m
 """
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 
 import numpy as np
+
+from granmodel.io import atomic_write_json, collapse, strict
+
+#: Statuses of a :class:`Solution` (``solution.status``), the same strings in JSON and sweep tables.
+STATUSES = ("converged", "flagged", "not_converged", "compact")
+
+#: Model flags that mean a converged result lies outside the model's limits (status "flagged").  Not
+#: limits: 'inclined_truncated_top' (the documented domain of every inclined bed, docs/reconstructions.md)
+#: and 'slip_partly_indeterminate' (a property of the wall: no tangential momentum along a direction).
+LIMIT_FLAGS = ("non_realisable_second_moment", "truncated top is denser")
 
 
 @dataclass
@@ -77,6 +87,45 @@ class Solution:
         return self.solver.converged
 
     @property
+    def status(self) -> str:
+        """"converged", "flagged" (converged, but a model limit is exceeded: see :attr:`limit_notes`),
+        "not_converged" (including a point of a sweep whose solve raised) or "compact" (a compact,
+        unthermalised bed: exact, no solve)."""
+        if not self.converged:
+            return "not_converged"
+        if self.summary.get("state") == "compact":
+            return "compact"
+        return "flagged" if self.limit_notes else "converged"
+
+    @property
+    def limit_notes(self) -> list:
+        """Why a converged result is flagged: the model's limit flags (:data:`LIMIT_FLAGS`) and a
+        discretisation error estimate above the target (refinement stopped at solver.max_mesh_intervals)
+        or unavailable (the half-mesh solve of the estimate did not converge)."""
+        if not self.converged or self.summary.get("state") == "compact":
+            return []
+        notes = [f for f in self.flags if f.startswith(LIMIT_FLAGS)]
+        est, opts = self.solver.error_estimate, getattr(self.problem, "solver", None)
+        if est is not None and opts is not None and getattr(opts, "error_estimate", False):
+            if not math.isfinite(est):
+                notes.append("error_estimate_unavailable: the half-mesh solve of the error estimate did not "
+                             f"converge (reported as null) at {self.solver.mesh_intervals} intervals")
+            elif est > opts.target_error:
+                notes.append(f"error_estimate_above_target: {est:.3g} > solver.target_error = {opts.target_error:g} "
+                             f"at {self.solver.mesh_intervals} intervals (solver.max_mesh_intervals = "
+                             f"{opts.max_mesh_intervals})")
+        return notes
+
+    @classmethod
+    def failed(cls, problem, model: str, exc: BaseException, wall_time_s: float = 0.0) -> "Solution":
+        """The record of a solve that raised ``exc`` (a failed sweep point): not converged, no fields,
+        the reason in ``solver.message`` and ``flags``."""
+        reason = f"{type(exc).__name__}: {exc}"
+        report = SolverReport(False, 0, float("nan"), 0, 0, 0, "failed", wall_time_s, message=reason)
+        return cls(problem, model, {"converged": False, "state": "failed"}, report, [f"failed: {reason}"],
+                   profiles={}, identities={})
+
+    @property
     def state(self):
         """The collocation unknowns (None for a compact bed)."""
         return None if self.discrete is None else self.discrete.unknowns
@@ -118,17 +167,30 @@ class Solution:
         return self._evaluator().warm_start_fields(np.asarray(coordinate, float))
 
     def to_dict(self) -> dict:
+        """Strict JSON values: non-finite numbers (an unconverged state, an unavailable error estimate)
+        become None, and a 'non_finite' flag says where and why.  ``status`` and the flags explaining
+        it (:attr:`limit_notes`, beyond the model's own) are included."""
         solver = asdict(self.solver)
         solver["identities"] = {k: float(v) for k, v in self.identities.items()}
-        return {
+        data = {
             "model": self.model,
+            "status": self.status,
             "summary": self.summary,
             "profiles": {k: np.asarray(v).tolist() for k, v in self.profiles.items()},
             "problem": self.problem.model_dump(mode="json", by_alias=True),
             "solver": solver,
-            "flags": list(self.flags),
         }
+        data, paths = strict(data)
+        flags = list(self.flags) + [n for n in self.limit_notes if n not in self.flags]
+        if paths:
+            why = ("the solve did not converge" if not self.converged else
+                   "the half-mesh solve of the error estimate did not converge" if paths == ["solver.error_estimate"]
+                   else "values without a finite limit")
+            flags.append(f"non_finite: {', '.join(collapse(paths))} written as null ({why})")
+        data["flags"] = flags
+        return data
 
     def to_json(self, path) -> None:
-        with open(path, "w") as fh:
-            json.dump(self.to_dict(), fh, indent=1, default=float)
+        """Write :meth:`to_dict` as strict JSON, atomically (an existing file is replaced only by a
+        complete one; :class:`~granmodel.errors.OutputError` if it cannot be written)."""
+        atomic_write_json(path, self.to_dict())

@@ -6,7 +6,6 @@ Broun (1986b) and Campbell (1989) shown in the thesis are not in the text and ar
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -18,17 +17,19 @@ import numpy as np  # noqa: E402
 from granmodel.closures.radial import LunSavage  # noqa: E402
 from granmodel.homogeneous.relaxation import relax  # noqa: E402
 from granmodel.homogeneous.shear import ShearState, series_coefficients, series_state, shear_curve  # noqa: E402
+from granmodel.io import atomic_write_json  # noqa: E402
+from granmodel.plotting import save  # noqa: E402
 
 RESTITUTIONS_RELAX = (1.0, 0.8, 0.5, 0.0)
 RESTITUTIONS_SHEAR = (0.95, 0.8, 0.6, 0.4)
 NU = np.linspace(0.02, 0.62, 61)
+NUMBERS = tuple(f"2.{k}" for k in range(1, 16))  # the figures this module draws
 
 
 def _save(fig, out: Path, stem: str, data: dict):
     fig.tight_layout()
-    fig.savefig(out / f"{stem}.png", dpi=120)
-    plt.close(fig)
-    (out / f"{stem}.json").write_text(json.dumps(data, indent=1))
+    save(fig, out / f"{stem}.png")
+    atomic_write_json(out / f"{stem}.json", data)
 
 
 def _wanted(only, numbers) -> bool:

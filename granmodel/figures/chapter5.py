@@ -9,13 +9,13 @@ recorded in docs/reconstructions.md.
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
+from granmodel.io import atomic_write_json
 from granmodel.parameters.problem import Problem, load_mapping
 from granmodel.plotting import plot_profiles, plot_sweep
 from granmodel.simulation import solve
@@ -121,7 +121,7 @@ def _profile_figures(out: Path, only) -> list:
         labels = list(fig.cases)
         stem = "fig" + "_".join(n.replace(".", "_") for n in fig.numbers)
         plot_profiles(sols, labels, out / f"{stem}.png", fig.title)
-        (out / f"{stem}.json").write_text(json.dumps({lab: s.summary for lab, s in zip(labels, sols)}, indent=1))
+        atomic_write_json(out / f"{stem}.json", {lab: {**s.summary, "status": s.status} for lab, s in zip(labels, sols)})
         failures += [f"{'/'.join(fig.numbers)} {lab}" for lab, s in zip(labels, sols) if not s.converged]
     return failures
 
@@ -152,9 +152,12 @@ def sweep_figures(out: Path, figures, config, only=None, progress: bool = True) 
                 name = f"{label} {key}".strip() if len(fig.outputs) > 1 else label
                 curves[name] = np.where(ok, table[key], np.nan)
                 styles[name], colors[name] = style, f"C{index if len(fig.series) > 1 else j}"
-            data[label] = {**{k: v.tolist() for k, v in table.items()}, "flags": [s.flags for s in result.solutions]}
+            data[label] = {**{k: v.tolist() for k, v in table.items()},
+                           "flags": [s.flags + [n for n in s.limit_notes if n not in s.flags] for s in result.solutions]}
+            if result.interrupted:
+                raise KeyboardInterrupt
         stem = f"fig{fig.number.replace('.', '_')}"
         plot_sweep(np.asarray(fig.values), curves, fig.xlabel, fig.ylabel, out / f"{stem}.png",
                    f"Fig {fig.number}: {fig.caption}", styles, colors)
-        (out / f"{stem}.json").write_text(json.dumps(data, indent=1))
+        atomic_write_json(out / f"{stem}.json", data)
     return failures

@@ -12,7 +12,6 @@ t-motion vs α), Fig 6.44 uses ξ_nt = 0 (its caption's 90° gives no motion), F
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -21,8 +20,9 @@ from tqdm.auto import tqdm
 from granmodel.closures.velocity_distribution import marginal_distribution
 from granmodel.figures.chapter5 import SweepFigure, sweep_figures
 from granmodel.figures.chapter5 import _config as chapter5_config
+from granmodel.io import atomic_write_json
 from granmodel.parameters.problem import Problem
-from granmodel.plotting import plot_profile_panels, plot_sweep, plt
+from granmodel.plotting import plot_profile_panels, plot_sweep, plt, save
 from granmodel.simulation import solve
 from granmodel.studies.sweep import maximise
 
@@ -140,7 +140,7 @@ def _profiles(out: Path, only) -> list:
         sols = {label: solve(_config({**common, **o})) for label, o in cases.items()}
         stem = "fig" + "_".join(n.replace(".", "_") for n in numbers)
         plot_profile_panels(list(sols.values()), list(sols), keys, out / f"{stem}.png", "Figs " + ", ".join(numbers))
-        (out / f"{stem}.json").write_text(json.dumps({k: s.summary for k, s in sols.items()}, indent=1))
+        atomic_write_json(out / f"{stem}.json", {k: {**s.summary, "status": s.status} for k, s in sols.items()})
         failures += [f"{'/'.join(numbers)} {k}" for k, s in sols.items() if not s.converged]
     return failures
 
@@ -162,10 +162,9 @@ def _distributions(out: Path, only) -> list:
         ax.set_xlabel(f"C_{name}/T^1/2")
         ax.set_ylabel(f"P(C_{name})")
     fig.tight_layout()
-    fig.savefig(out / "fig6_1_6_3.png", dpi=120)
-    plt.close(fig)
+    save(fig, out / "fig6_1_6_3.png")
     state = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ls.items()}
-    (out / "fig6_1_6_3.json").write_text(json.dumps(state, indent=1))
+    atomic_write_json(out / "fig6_1_6_3.json", state)
     return []
 
 
@@ -182,7 +181,7 @@ def _optimum_theta(out: Path, only, progress: bool) -> list:
     theta = np.array([r["theta_opt"] if r["converged"] else np.nan for r in rows])
     plot_sweep(np.array(spacings), {"optimum θ": theta}, "Δ_t", "θ of largest mass flow (deg)", out / "fig6_38.png",
                "Fig 6.38: optimum θ vs Δ_t; φ = 0, ξnt = 0, α = 90°, Δ_α = .22")
-    (out / "fig6_38.json").write_text(json.dumps(rows, indent=1))
+    atomic_write_json(out / "fig6_38.json", rows)
     return [f"6.38 Δ_t={r['spacing_t']:g}: {r['message']}" for r in rows if not r["converged"]]
 
 
