@@ -97,11 +97,127 @@ def cmd_solve(args) -> int:
     return _solve_and_write(_load(args.config), args.json, args.plot, Path(args.config).stem)
 
 
-def _parse_values(text: str) -> list:
+MAX_VALUES = 10_000  # values of one --values / --nu option
+VALUES_SYNTAX = "start:stop:count (count a whole number >= 1) or a comma-separated list of numbers"
+
+
+def _finite(text: str, option: str, what: str = "a number") -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{option} takes {what}, got '{text}'") from None
+    if not np.isfinite(x):
+        raise argparse.ArgumentTypeError(f"{option} takes finite numbers, got '{text}'")
+    return x
+
+
+def _parse_values(text: str, option: str = "--values") -> list:
+    """``start:stop:count`` or a comma-separated list of finite numbers; a malformed value raises
+    ``argparse.ArgumentTypeError`` naming ``option`` and the expected syntax."""
+    text = text.strip()
+    if not text:
+        raise argparse.ArgumentTypeError(f"{option} is empty; expected {VALUES_SYNTAX}")
     if ":" in text:
-        start, stop, num = text.split(":")
-        return list(np.linspace(float(start), float(stop), int(num)))
-    return [float(v) for v in text.split(",")]
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise argparse.ArgumentTypeError(f"{option} '{text}' has {len(parts)} parts; expected {VALUES_SYNTAX}, "
+                                             "e.g. 0:90:19")
+        start, stop = (_finite(v, option, f"{VALUES_SYNTAX}; start and stop are numbers") for v in parts[:2])
+        try:
+            num = int(parts[2])
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} '{text}': count '{parts[2]}' is not a whole number; "
+                                             f"expected {VALUES_SYNTAX}") from None
+        if not 1 <= num <= MAX_VALUES:
+            raise argparse.ArgumentTypeError(f"{option} '{text}': count must lie in 1..{MAX_VALUES}, got {num}")
+        return list(np.linspace(start, stop, num))
+    items = text.split(",")
+    if len(items) > MAX_VALUES:
+        raise argparse.ArgumentTypeError(f"{option} has {len(items)} values; at most {MAX_VALUES}")
+    return [_finite(v, option, f"{VALUES_SYNTAX}") for v in items]
+
+
+def _values_option(option: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+                   hi_open: bool = False, what: str = "values"):
+    """argparse ``type=`` for a list option: checks the syntax and every value's range, returns the text
+    (the command parses it again with :func:`_parse_values`)."""
+    def check(text: str) -> str:
+        with _named_by_argparse(option):
+            for x in _parse_values(text, option):
+                _check_range(x, option, lo, hi, lo_open, hi_open, what)
+        return text
+
+    check.__name__ = option
+    return check
+
+
+class _named_by_argparse:
+    """Drop the leading option name from an ArgumentTypeError raised inside (argparse prefixes
+    "argument --option:" itself)."""
+
+    def __init__(self, option: str):
+        self.option = option
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if isinstance(exc, argparse.ArgumentTypeError):
+            text = str(exc)
+            for prefix in (self.option + ": ", self.option + " "):
+                if text.startswith(prefix):
+                    raise argparse.ArgumentTypeError(text[len(prefix):]) from None
+        return False
+
+
+def _check_range(x, option, lo, hi, lo_open, hi_open, what) -> None:
+    low_bad = lo is not None and (x <= lo if lo_open else x < lo)
+    high_bad = hi is not None and (x >= hi if hi_open else x > hi)
+    if low_bad or high_bad:
+        show = (lambda v: f"{v}") if isinstance(x, int) else (lambda v: f"{v:g}")
+        left = "" if lo is None else f"{show(lo)} {'<' if lo_open else '<='} "
+        right = "" if hi is None else f" {'<' if hi_open else '<='} {show(hi)}"
+        raise argparse.ArgumentTypeError(f"{option}: {what} must satisfy {left}x{right}, got {x:g}")
+
+
+def _number_option(option: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+                   hi_open: bool = False, integer: bool = False, what: str = "the value"):
+    """argparse ``type=`` for one finite number (or whole number) within a range, naming ``option``."""
+    def parse(text: str):
+        with _named_by_argparse(option):
+            if integer:
+                try:
+                    x = int(text)
+                except ValueError:
+                    raise argparse.ArgumentTypeError(f"{option} takes a whole number, got '{text}'") from None
+            else:
+                x = _finite(text, option)
+            _check_range(x, option, lo, hi, lo_open, hi_open, what)
+        return x
+
+    parse.__name__ = option
+    return parse
+
+
+def _kappa0_option(text: str) -> str:
+    """--kappa0: six comma-separated finite numbers (symmetry, trace and definiteness are checked by relax)."""
+    items = text.split(",")
+    with _named_by_argparse("--kappa0"):
+        if len(items) != 6:
+            raise argparse.ArgumentTypeError(f"--kappa0 takes six comma-separated numbers k11,k22,k33,k12,k13,k23, "
+                                             f"got {len(items)}: '{text}'")
+        for v in items:
+            _finite(v, "--kappa0", "six comma-separated numbers k11,k22,k33,k12,k13,k23")
+    return text
+
+
+_kappa0_option.__name__ = "--kappa0"
+
+
+def _packing_limit() -> float:
+    from granmodel.closures.radial import LunSavage
+
+    return float(LunSavage().packing_limit)
 
 
 def cmd_sweep(args) -> int:
@@ -328,7 +444,8 @@ def main(argv=None) -> int:
     p = sub.add_parser("sweep", help="sweep one field, e.g. --field vibration.theta_deg --values 0:90:19")
     p.add_argument("config")
     p.add_argument("--field", required=True)
-    p.add_argument("--values", required=True, help="start:stop:count or comma-separated list")
+    p.add_argument("--values", required=True, type=_values_option("--values"),
+                   help="start:stop:count (count >= 1) or comma-separated list of finite numbers")
     p.add_argument("--json")
     p.add_argument("--plot")
     p.add_argument("--quiet", action="store_true")
@@ -339,15 +456,20 @@ def main(argv=None) -> int:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_figures)
     p = sub.add_parser("relax", help="relaxation of a homogeneous anisotropic state (Section 2.4)")
-    p.add_argument("--restitution", type=float, required=True)
-    p.add_argument("--kappa0", default="3,0,0,0,0,0", help="k11,k22,k33,k12,k13,k23 with trace 3")
-    p.add_argument("--s-end", type=float, default=0.3)
+    p.add_argument("--restitution", required=True, help="e, 0 <= e <= 1",
+                   type=_number_option("--restitution", 0.0, 1.0, what="the restitution e"))
+    p.add_argument("--kappa0", default="3,0,0,0,0,0", type=_kappa0_option, help="k11,k22,k33,k12,k13,k23 with trace 3")
+    p.add_argument("--s-end", default=0.3, help="end of the scaled time s, 0 < s_end <= 10000",
+                   type=_number_option("--s-end", 0.0, 1e4, lo_open=True, what="the end time s_end"))
     p.add_argument("--json")
     p.add_argument("--plot")
     p.set_defaults(func=cmd_relax)
     p = sub.add_parser("shear", help="steady homogeneous shear (Section 2.5)")
-    p.add_argument("--restitution", type=float, required=True)
-    p.add_argument("--nu", default="0.05:0.6:12", help="solid fraction(s): value, list or start:stop:count")
+    p.add_argument("--restitution", required=True, help="e, 0 <= e < 1 (no steady shear for e = 1)",
+                   type=_number_option("--restitution", 0.0, 1.0, hi_open=True, what="the restitution e"))
+    p.add_argument("--nu", default="0.05:0.6:12", type=_values_option(
+        "--nu", 0.0, _packing_limit(), lo_open=True, hi_open=True, what="solid fractions ν (below the packing limit)"),
+        help="solid fraction(s) 0 < ν < 0.65: value, list or start:stop:count")
     p.add_argument("--json")
     p.add_argument("--plot")
     p.set_defaults(func=cmd_shear)
@@ -356,9 +478,12 @@ def main(argv=None) -> int:
                    "boundaries, unless one of --models/--closures/--boundaries is given)")
     p.add_argument("--closures", help="comma-separated closure names (default: all registered)")
     p.add_argument("--boundaries", help="comma-separated boundary kinds (default: all registered)")
-    p.add_argument("--examples", type=int, default=20, help=(
-        "Hypothesis examples per property (a fifth of it, at least 1, for the solved-problem checks of models)"))
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--examples", type=_number_option("--examples", 1, 1_000_000, integer=True,
+                                                     what="the number of examples"), default=20, help=(
+        "Hypothesis examples per property, 1..1000000 (a fifth of it, at least 1, for the solved-problem checks "
+        "of models)"))
+    p.add_argument("--seed", type=_number_option("--seed", 0, 2**32 - 1, integer=True, what="the seed"), default=0,
+                   help="random seed of the checks, 0..2**32-1")
     p.add_argument("--json")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)

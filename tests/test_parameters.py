@@ -53,7 +53,8 @@ def test_invalid_inputs_are_rejected_with_a_clear_message(field, value, match):
 
 
 def test_unknown_boundary_kind_lists_registered_kinds():
-    with pytest.raises(KeyError, match="registered: flat, .*skew, square"):
+    # the registry's UnknownPluginError is an InputError (a ValueError): pydantic reports it under 'boundary'
+    with pytest.raises(ValidationError, match="registered: flat, .*skew, square"):
         Problem.model_validate(with_boundary(kind="random"))
 
 

@@ -9,11 +9,17 @@ from functools import lru_cache
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from granmodel.boundaries.base import Boundary, BoundaryParameters, QuadratureOptions
 from granmodel.geometry.lattice import BumpLattice, no_touch_radius, ridge_geometry
 from granmodel.geometry.quadrature import CollisionRule, flat_rule, lattice_rule, ridge_rule
+from granmodel.parameters.types import Real
+
+MAX_SPACING = 100.0  # Δ = s/d: wider gaps than 100 bump diameters are a flat floor for every size ratio here
+MAX_SIZE_RATIO = 100.0  # r = σ/d
+# immutable (a validated Problem never holds an unchecked value); the nearest valid key is suggested by Problem
+_INPUT_CONFIG = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def in_plane_rotation(angle_deg: float) -> np.ndarray:
@@ -30,6 +36,8 @@ def in_plane_mirror(angle_deg: float) -> np.ndarray:
 
 class FlatParameters(BoundaryParameters):
     """Flat vibrating wall: every collision has k = n."""
+
+    model_config = _INPUT_CONFIG
 
     kind: Literal["flat"] = "flat"
 
@@ -60,7 +68,7 @@ def reach(spacing_t: float, spacing_alpha: float, angle_deg: float) -> float:
     return BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha).voronoi_cell().vertex_radius
 
 
-def _largest_admissible(f, lo: float = -1.0, hi: float = 50.0) -> float:
+def _largest_admissible(f, lo: float = -1.0, hi: float = MAX_SPACING) -> float:
     """Largest x in [lo, hi] with f(x) < 0 for an f increasing in x (bisection)."""
     if f(hi) < 0:
         return hi
@@ -70,9 +78,24 @@ def _largest_admissible(f, lo: float = -1.0, hi: float = 50.0) -> float:
     return lo
 
 
+def degenerate_cell(spacing_t: float, spacing_alpha: float, angle_deg: float) -> str | None:
+    """Message if a (non-ridge) array has a unit cell too thin to integrate (bumps all but merged), else None."""
+    if _is_ridge(spacing_t, spacing_alpha, angle_deg):
+        return None
+    lattice = BumpLattice.from_spacings(spacing_t, spacing_alpha, np.radians(angle_deg))
+    if not lattice.is_degenerate:
+        return None
+    return (f"spacing_t={spacing_t:g}, spacing_alpha={spacing_alpha:g}, angle_deg={angle_deg:g} give a unit cell of "
+            f"area (1+Δ_t)(1+Δ_α) sin α = {lattice.cell_area:.3g}, below 1e-12: the bumps merge into ridges; use "
+            "spacing -1 exactly for ridges, or spacings and angle with a cell area of at least 1e-12")
+
+
 def no_touch_violation(spacing_t: float, spacing_alpha: float, angle_deg: float, size_ratio: float,
                        square: bool = False) -> str | None:
     """Message if a flow particle can touch the flat base, condition (3.59)–(3.61), else None."""
+    msg = degenerate_cell(spacing_t, spacing_alpha, angle_deg)
+    if msg:
+        return msg
     lmax = no_touch_radius(size_ratio)
     if reach(spacing_t, spacing_alpha, angle_deg) < lmax:
         return None
@@ -92,7 +115,9 @@ MIN_ANGLE_DEG = 0.1  # below this (but above 0) the cell is too thin for the edg
 
 
 class _BumpyParameters(BoundaryParameters):
-    size_ratio: float = Field(1.0, gt=0.0, description="r = σ/d, flow-particle over bump diameter")
+    model_config = _INPUT_CONFIG
+
+    size_ratio: Real = Field(1.0, gt=0.0, le=MAX_SIZE_RATIO, description="r = σ/d, flow-particle over bump diameter")
 
 
 def _array_rule(spacing_t, spacing_alpha, angle_deg, size_ratio, quadrature: QuadratureOptions):
@@ -108,9 +133,9 @@ class SquareParameters(_BumpyParameters):
     """Square array: α = 90°, Δ_t = Δ_α (Section 3.1)."""
 
     kind: Literal["square"] = "square"
-    angle_deg: float = Field(90.0, description="must be 90 for a square array")
-    spacing_alpha: float | None = Field(None, description="must equal spacing_t if given")
-    spacing_t: float = Field(ge=-1.0, description="Δ = s/d, gap between bumps over bump diameter")
+    angle_deg: Real = Field(90.0, description="must be 90 for a square array")
+    spacing_alpha: Real | None = Field(None, description="must equal spacing_t if given")
+    spacing_t: Real = Field(ge=-1.0, le=MAX_SPACING, description="Δ = s/d, gap between bumps over bump diameter")
 
     @model_validator(mode="before")
     @classmethod
@@ -160,9 +185,9 @@ class SkewParameters(_BumpyParameters):
     """
 
     kind: Literal["skew"] = "skew"
-    angle_deg: float = Field(ge=0.0, le=90.0, description="array angle α in degrees, 0 <= α <= 90")
-    spacing_alpha: float = Field(ge=-1.0, description="Δ_α = s_α/d >= -1")
-    spacing_t: float = Field(ge=-1.0, description="Δ_t = s_t/d >= -1")
+    angle_deg: Real = Field(ge=0.0, le=90.0, description="array angle α in degrees, 0 <= α <= 90")
+    spacing_alpha: Real = Field(ge=-1.0, le=MAX_SPACING, description="Δ_α = s_α/d >= -1")
+    spacing_t: Real = Field(ge=-1.0, le=MAX_SPACING, description="Δ_t = s_t/d >= -1")
 
     @field_validator("spacing_t")
     @classmethod

@@ -15,23 +15,49 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granmodel.errors import InputError
+
 _TOL = 1e-12
+MAX_LENGTH = 1e150  # lattice vectors longer than this would overflow |v|² in the reduction
+MIN_LENGTH = 1e-150  # ... and shorter ones underflow |u|² to zero
+MAX_REDUCTION_STEPS = 10_000  # Lagrange–Gauss needs O(log(|b|/|a|)) steps: a few hundred at most in floats
 
 
 def gauss_reduce(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lagrange–Gauss reduction: a shortest basis (u, v), |u| <= |v|, |u·v| <= |u|²/2.
 
-    This is the role of the transform (3.12)–(3.15) (β, δ_min, δ_max).
+    This is the role of the transform (3.12)–(3.15) (β, δ_min, δ_max).  Non-finite vectors, lengths
+    outside [MIN_LENGTH, MAX_LENGTH] and collinear vectors raise :class:`~granmodel.errors.InputError`
+    (the reduction would not terminate); so does a reduction that fails to finish in
+    MAX_REDUCTION_STEPS steps.
     """
     u, v = np.asarray(a, float), np.asarray(b, float)
+    if u.shape != (2,) or v.shape != (2,):
+        raise InputError(f"lattice vectors must be 2-vectors, got shapes {u.shape} and {v.shape}")
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v))):
+        raise InputError(f"lattice vectors must be finite, got a = {u.tolist()}, b = {v.tolist()}")
+    for name, x in (("a", u), ("b", v)):
+        length = float(np.hypot(*x))
+        if not MIN_LENGTH <= length <= MAX_LENGTH:
+            raise InputError(f"lattice vector {name} has length {length:g}; admissible lengths lie in "
+                             f"[{MIN_LENGTH:g}, {MAX_LENGTH:g}] (in bump diameters)")
     if u @ u > v @ v:
         u, v = v, u
-    while True:
-        n = np.round((u @ v) / (u @ u))
+    for _ in range(MAX_REDUCTION_STEPS):
+        uu = u @ u
+        n = np.round((u @ v) / uu)
         v = v - n * u
-        if v @ v >= u @ u - _TOL:
+        vv = v @ v
+        if not (np.isfinite(n) and np.isfinite(vv)) or uu <= 0.0:
+            break
+        if vv >= uu - _TOL:
             return u, v
+        if vv <= 0.0:  # v reduced to zero: a and b are collinear (no 2-D lattice)
+            raise InputError(f"lattice vectors a = {np.asarray(a, float).tolist()} and "
+                             f"b = {np.asarray(b, float).tolist()} are collinear: no two-dimensional lattice")
         u, v = v, u
+    raise InputError(f"lattice reduction of a = {np.asarray(a, float).tolist()}, b = {np.asarray(b, float).tolist()} "
+                     f"did not terminate (nearly collinear or extreme vectors)")
 
 
 def _clip(poly: list, p: np.ndarray) -> list:
@@ -115,7 +141,8 @@ class BumpLattice:
     def voronoi_cell(self) -> VoronoiCell:
         """Nearest-neighbour construction of the cell of the bump at the origin."""
         if self.is_degenerate:
-            raise ValueError("degenerate lattice (ridges) has no bounded Voronoi cell")
+            raise InputError(f"degenerate lattice: cell area |a × b| = {self.cell_area:.3g} is below 1e-12 (the "
+                             "bumps merge into ridges), so there is no bounded Voronoi cell")
         u, v = gauss_reduce(self.a, self.b)
         big = 4.0 * (np.linalg.norm(u) + np.linalg.norm(v))
         poly = [(big * np.array(c, float), None) for c in ([1, 1], [-1, 1], [-1, -1], [1, -1])]

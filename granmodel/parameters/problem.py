@@ -1,49 +1,95 @@
 """The composed problem: closure + particles + boundary + vibration + bed + solver options."""
 from __future__ import annotations
 
+import difflib
 import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, field_validator, model_validator
+from pydantic import ConfigDict, Field, SerializeAsAny, ValidationError, field_validator, model_validator
 
 from granmodel import registry
 from granmodel.boundaries.base import BoundaryParameters, QuadratureOptions
 from granmodel.closures.base import ClosureSpec
+from granmodel.errors import InputError
 from granmodel.parameters.particles import Bed, Particles
-from granmodel.parameters.vibration import Vibration
+from granmodel.parameters.types import InputModel, Integer, Real, StrictBool, hint_unknown_keys, screen_numbers
+from granmodel.parameters.vibration import MAX_ENERGY, Vibration
 
 
-class SolverOptions(BaseModel):
+class FrozenQuadratureOptions(QuadratureOptions):
+    """The quadrature options of a Problem: immutable, like every other input of a Problem."""
+
+    model_config = ConfigDict(frozen=True)
+
+
+class FrozenClosureSpec(ClosureSpec):
+    """The closure of a Problem: immutable, like every other input of a Problem."""
+
+    model_config = ConfigDict(frozen=True)
+
+
+def _validate_foreign(model: type, value: Any, frozen: type | None = None):
+    """``value`` validated as ``model`` (a model declared outside granmodel.parameters: a closure spec,
+    quadrature options, a plugin's boundary parameters) with the strict numbers of
+    :mod:`granmodel.parameters.types` and the nearest valid key for an unknown one; as ``frozen`` (an
+    immutable subclass of ``model``) when given."""
+    if isinstance(value, model) and (frozen is None or isinstance(value, frozen)):
+        return value
+    if isinstance(value, model):
+        value = value.model_dump(by_alias=True)
+    target = frozen or model
+    try:
+        return target.model_validate(screen_numbers(model, value))
+    except ValidationError as exc:
+        hinted = hint_unknown_keys(exc, model)
+        if hinted is exc:
+            raise
+        raise hinted from None
+
+
+class UnknownFieldError(InputError, KeyError):
+    """A dotted path that names no field of a Problem."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class SolverOptions(InputModel):
     """Collocation mesh in the mass coordinate and Newton settings."""
 
-    model_config = ConfigDict(extra="forbid")
-
-    mesh_intervals: int = Field(32, ge=4, le=2000, description="collocation intervals on m ∈ [0, m_t]")
-    degree: int = Field(5, ge=2, le=9, description="Gauss–Legendre collocation points per interval")
-    mesh_grading: float = Field(2.0, ge=1.0, le=8.0, description="nodes x = 1 − (1 − s)^g refine toward the top")
-    tolerance: float = Field(1e-10, gt=0.0, lt=1e-3, description="max-norm of the scaled residual")
-    max_iterations: int = Field(80, ge=1, le=1000)
-    error_estimate: bool = Field(True, description="also solve on a mesh of half the intervals and compare")
-    target_error: float = Field(1e-6, gt=0.0, description="refine (double the intervals) while the estimate exceeds")
-    max_mesh_intervals: int = Field(256, ge=4, le=4000, description="refinement stops at this many intervals")
-    truncation_depth: float = Field(25.0, ge=8.0, le=80.0, description=(
+    mesh_intervals: Integer = Field(32, ge=4, le=2000, description="collocation intervals on m ∈ [0, m_t]")
+    degree: Integer = Field(5, ge=2, le=9, description="Gauss–Legendre collocation points per interval")
+    mesh_grading: Real = Field(2.0, ge=1.0, le=8.0, description="nodes x = 1 − (1 − s)^g refine toward the top")
+    tolerance: Real = Field(1e-10, gt=0.0, lt=1e-3, description="max-norm of the scaled residual")
+    max_iterations: Integer = Field(80, ge=1, le=1000)
+    error_estimate: StrictBool = Field(True, description="also solve on a mesh of half the intervals and compare")
+    target_error: Real = Field(1e-6, gt=0.0, lt=1.0, description=(
+        "refine (double the intervals) while the estimate exceeds"))
+    max_mesh_intervals: Integer = Field(256, ge=4, le=4000, description="refinement stops at this many intervals")
+    truncation_depth: Real = Field(25.0, ge=8.0, le=80.0, description=(
         "anisotropic model: the domain ends at ζ = −ln(1 − m/m_t) = this value (mass fraction e^−ζ above)"))
-    max_truncation_depth: float = Field(55.0, ge=8.0, le=80.0, description=(
+    max_truncation_depth: Real = Field(55.0, ge=8.0, le=80.0, description=(
         "anisotropic model: the truncation deepens by 10 while the top (ν = 1e-6) lies above it, up to this"))
-    quadrature: QuadratureOptions = QuadratureOptions()
+    quadrature: QuadratureOptions = FrozenQuadratureOptions()
+
+    @field_validator("quadrature", mode="before")
+    @classmethod
+    def _quadrature(cls, value):
+        return _validate_foreign(QuadratureOptions, value, FrozenQuadratureOptions)
 
 
-class Problem(BaseModel):
-    """A vibrated bed, declaratively.  ``Problem.from_file`` reads YAML, JSON or TOML."""
+class Problem(InputModel):
+    """A vibrated bed, declaratively.  ``Problem.from_file`` reads YAML, JSON or TOML.
 
-    model_config = ConfigDict(extra="forbid")
+    A Problem and its parts are immutable; :meth:`replace` returns a validated copy with a field changed.
+    """
 
     model: str | None = Field(None, description=(
         "registered model (granmodel list); default: the closure's model (isotropic -> 'isotropic', "
         "second-moment closures -> 'anisotropic')"))
-    closure: ClosureSpec = ClosureSpec()
+    closure: ClosureSpec = FrozenClosureSpec()
     particles: Particles
     boundary: SerializeAsAny[BoundaryParameters]
     vibration: Vibration
@@ -53,7 +99,9 @@ class Problem(BaseModel):
     @field_validator("closure", mode="before")
     @classmethod
     def _closure_name(cls, value):
-        spec = ClosureSpec(name=value) if isinstance(value, str) else ClosureSpec.model_validate(value)
+        if isinstance(value, str):
+            value = {"name": value}
+        spec = _validate_foreign(ClosureSpec, value, FrozenClosureSpec)
         registry.closures[spec.name]  # raises with the registered names
         registry.radial_distributions[spec.radial_distribution]
         return spec
@@ -68,15 +116,25 @@ class Problem(BaseModel):
     @field_validator("boundary", mode="before")
     @classmethod
     def _boundary_kind(cls, value):
-        if isinstance(value, BoundaryParameters):
-            return value
+        if isinstance(value, BoundaryParameters):  # its own class (registered or not); re-validated if mutable
+            if type(value).model_config.get("frozen"):
+                return value
+            return _validate_foreign(type(value), value.model_dump(by_alias=True))
         if not isinstance(value, dict) or "kind" not in value:
             raise ValueError(f"boundary needs a 'kind' (registered: {', '.join(registry.boundaries)})")
-        return registry.boundaries[value["kind"]].Parameters.model_validate(value)
+        kind = value["kind"]
+        if not isinstance(kind, str):
+            raise ValueError(f"boundary kind must be a name (registered: {', '.join(registry.boundaries)}), "
+                             f"got {kind!r}")
+        return _validate_foreign(registry.boundaries[kind].Parameters, value)
 
     @model_validator(mode="after")
     def _vibration_is_dimensionable(self):
-        self.beta()  # harmonic input needs the particle diameter
+        beta = self.beta()  # harmonic input needs the particle diameter
+        if not np.all(np.isfinite(beta)) or np.trace(beta) / 3.0 > MAX_ENERGY:
+            raise ValueError(f"the vibration gives β = B/(σg) with energy tr(β)/3 = {np.trace(beta) / 3.0:g}; "
+                             f"admissible: finite and at most {MAX_ENERGY:g} (check the amplitudes, frequency, "
+                             "gravity and particles.diameter_m)")
         return self
 
     def beta(self) -> np.ndarray:
@@ -87,39 +145,172 @@ class Problem(BaseModel):
         """A validated copy with the dotted field ``path`` (e.g. 'vibration.theta_deg') set.
 
         Comma-separated paths are tied: 'particles.restitution,boundary.restitution' sets
-        e = e_w together (the e = e_w sweeps of Chapters 5 and 6).
+        e = e_w together (the e = e_w sweeps of Chapters 5 and 6).  An unknown path raises
+        :class:`UnknownFieldError` (an InputError and a KeyError) naming the nearest valid path.
         """
         data = self.model_dump(by_alias=True)
         for one in path.split(","):
             node = data
             keys = one.strip().split(".")
-            for key in keys[:-1]:
+            for depth, key in enumerate(keys):
                 if not isinstance(node, dict) or key not in node:
-                    raise KeyError(f"no field '{one}' in Problem")
-                node = node[key]
-            if not isinstance(node, dict) or keys[-1] not in node:
-                raise KeyError(f"no field '{one}' in Problem")
+                    raise UnknownFieldError(self._unknown_path(one.strip(), data))
+                if depth < len(keys) - 1:
+                    node = node[key]
             node[keys[-1]] = value
         return Problem.model_validate(data)
+
+    @staticmethod
+    def _unknown_path(path: str, data: dict) -> str:
+        def paths(node, prefix=""):
+            for key, val in node.items():
+                yield prefix + str(key)
+                if isinstance(val, dict):
+                    yield from paths(val, prefix + str(key) + ".")
+
+        valid = list(paths(data))
+        close = difflib.get_close_matches(path, valid, n=1, cutoff=0.6)
+        return f"no field '{path}' in Problem" + (f"; did you mean '{close[0]}'?" if close else "")
 
     @classmethod
     def from_file(cls, path: str | Path) -> "Problem":
         return cls.model_validate(load_mapping(path))
 
 
-def load_mapping(path: str | Path) -> dict:
-    """Read a YAML, JSON or TOML file into a dict."""
-    path = Path(path)
-    text = path.read_text()
-    suffix = path.suffix.lower()
-    if suffix in (".yaml", ".yml"):
-        import yaml
+MAX_CONFIG_BYTES = 1_000_000
+MAX_CONFIG_ITEMS = 100_000  # values in a config, counted with every alias expanded
 
-        return yaml.safe_load(text)
-    if suffix == ".json":
-        return json.loads(text)
-    if suffix == ".toml":
-        import tomllib
 
+def _yaml_loader():
+    """A safe YAML loader that rejects duplicate keys and reads 1e-6 (YAML 1.2) as a number."""
+    import re
+
+    import yaml
+
+    class StrictLoader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            if isinstance(node, yaml.MappingNode):
+                seen = {}
+                for key_node, _ in node.value:
+                    if key_node.tag == "tag:yaml.org,2002:merge":
+                        continue
+                    key = self.construct_object(key_node, deep=True)
+                    try:
+                        hash(key)
+                    except TypeError:
+                        raise yaml.constructor.ConstructorError(
+                            "while constructing a mapping", node.start_mark, "found an unhashable key",
+                            key_node.start_mark) from None
+                    if key in seen:
+                        raise yaml.constructor.ConstructorError(
+                            None, None, f"duplicate key '{key}' (first at line {seen[key].line + 1})",
+                            key_node.start_mark)
+                    seen[key] = key_node.start_mark
+            return super().construct_mapping(node, deep)
+
+    StrictLoader.add_implicit_resolver(  # 1e-6, 2E3: floats in YAML 1.2 (YAML 1.1 reads them as strings)
+        "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"))
+    return StrictLoader
+
+
+def _where(path: Path, line: int | None, column: int | None) -> str:
+    return f"{path}" + (f", line {line}" if line else "") + (f", column {column}" if column else "")
+
+
+def _load_yaml(text: str, path: Path):
+    import yaml
+
+    try:
+        return yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a SafeLoader subclass)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        what = "; ".join(str(x) for x in (exc.problem, exc.context) if x)
+        line, col = (mark.line + 1, mark.column + 1) if mark else (None, None)
+        kind = "" if str(exc.problem).startswith("duplicate key") else "malformed YAML: "
+        raise InputError(f"{_where(path, line, col)}: {kind}{what}") from None
+    except yaml.YAMLError as exc:
+        raise InputError(f"{path}: malformed YAML: {exc}") from None
+
+
+def _load_json(text: str, path: Path):
+    def pairs(items):
+        out = {}
+        for key, value in items:
+            if key in out:
+                raise InputError(f"{_json_duplicate_where(text, key, path)}: duplicate key '{key}' in a JSON object")
+            out[key] = value
+        return out
+
+    try:
+        return json.loads(text, object_pairs_hook=pairs)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{_where(path, exc.lineno, exc.colno)}: malformed JSON: {exc.msg}") from None
+    except RecursionError:
+        raise InputError(f"{path}: malformed JSON: nested too deeply") from None
+
+
+def _json_duplicate_where(text: str, key: str, path: Path) -> str:
+    """The line and column of the repeated key when the text names it exactly twice (else the file only:
+    the same key may legitimately recur in other objects)."""
+    import re
+
+    found = [m.start() for m in re.finditer(re.escape(json.dumps(key)) + r"\s*:", text)]
+    if len(found) != 2:
+        return str(path)
+    at = found[1]
+    line = text.count("\n", 0, at) + 1
+    return _where(path, line, at - (text.rfind("\n", 0, at) + 1) + 1)
+
+
+def _load_toml(text: str, path: Path):
+    import tomllib
+
+    try:
         return tomllib.loads(text)
-    raise ValueError(f"unknown config format '{suffix}' (use .yaml, .yml, .json or .toml)")
+    except tomllib.TOMLDecodeError as exc:  # the message ends "(at line L, column C)"
+        raise InputError(f"{path}: malformed TOML: {exc}") from None
+
+
+def _count_items(data, limit: int) -> int:
+    """Values in ``data`` with shared (aliased) parts counted at every use; stops past ``limit``."""
+    count, stack = 0, [data]
+    while stack:
+        node = stack.pop()
+        count += 1
+        if count > limit:
+            break
+        if isinstance(node, dict):
+            stack.extend(node.keys())
+            stack.extend(node.values())
+        elif isinstance(node, (list, tuple)):
+            stack.extend(node)
+    return count
+
+
+def load_mapping(path: str | Path) -> dict:
+    """Read a YAML, JSON or TOML file into a dict.
+
+    Config-level faults are an :class:`~granmodel.errors.InputError` naming the file (and the line and
+    column where the parser knows them): an unknown suffix, a malformed file, a duplicate key (YAML, JSON;
+    TOML rejects duplicates itself), a document that is not a mapping, a file too large.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    loaders = {".yaml": _load_yaml, ".yml": _load_yaml, ".json": _load_json, ".toml": _load_toml}
+    if suffix not in loaders:
+        raise InputError(f"{path}: unknown config format '{suffix}' (use .yaml, .yml, .json or .toml)")
+    raw = path.read_bytes()
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise InputError(f"{path}: config file of {len(raw)} bytes; at most {MAX_CONFIG_BYTES} are read")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    data = loaders[suffix](text, path)
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: a config is a mapping of sections (closure, particles, boundary, vibration, "
+                         f"bed, solver), got {'an empty document' if data is None else 'a ' + type(data).__name__}")
+    if _count_items(data, MAX_CONFIG_ITEMS) > MAX_CONFIG_ITEMS:
+        raise InputError(f"{path}: config has more than {MAX_CONFIG_ITEMS} values (aliases expanded)")
+    return data

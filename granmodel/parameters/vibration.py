@@ -8,9 +8,12 @@ import math
 from typing import Annotated, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
+from pydantic import Discriminator, Field, Tag, field_validator
 
 from granmodel.parameters.particles import Particles
+from granmodel.parameters.types import InputModel, Integer, Phase, Real
+
+MAX_ENERGY = 1e6  # E = tr(β)/3: a drive a million times gravity's scale σg is beyond any model here
 
 T, TAU, N = 0, 1, 2
 
@@ -31,21 +34,21 @@ def sind(deg):
     return cosd(90.0 - np.asarray(deg, float)) if np.ndim(deg) else cosd(90.0 - float(deg))
 
 
-class StatisticalVibration(BaseModel):
+class StatisticalVibration(InputModel):
     """Total energy E = tr(β)/3 and its direction θ, φ (4.53)–(4.55), with phases ξ_nt, ξ_nτ.
 
     V_n² = 3E cos²θ, V_t² = 3E sin²θ cos²φ, V_τ² = 3E sin²θ sin²φ and, for vibrations at
     one frequency, β_ij = V_i V_j cos ξ_ij (5.8) with ξ_tτ = ξ_nτ − ξ_nt.
     """
 
-    model_config = ConfigDict(extra="forbid")
-
     kind: Literal["statistical"] = "statistical"
-    energy: float = Field(ge=0.0, description="E = V²/(σg), V² = tr(B)/3")
-    theta_deg: float = Field(ge=0.0, le=90.0, description="θ: 0 normal, 90 tangential (4.53)")
-    phi_deg: float = Field(0.0, ge=0.0, le=90.0, description="φ: 0 along t, 90 along τ (4.54)")
-    phase_nt_deg: float = Field(90.0, description="ξ_nt, phase of n relative to t")
-    phase_ntau_deg: float = Field(90.0, description="ξ_nτ, phase of n relative to τ")
+    energy: Real = Field(ge=0.0, le=MAX_ENERGY, description="E = V²/(σg), V² = tr(B)/3")
+    theta_deg: Real = Field(ge=0.0, le=90.0, description="θ: 0 normal, 90 tangential (4.53)")
+    phi_deg: Real = Field(0.0, ge=0.0, le=90.0, description="φ: 0 along t, 90 along τ (4.54)")
+    phase_nt_deg: Phase = Field(90.0, description=(
+        "ξ_nt, phase of n relative to t (any finite angle, reduced exactly into (−360, 360))"))
+    phase_ntau_deg: Phase = Field(90.0, description=(
+        "ξ_nτ, phase of n relative to τ (any finite angle, reduced exactly into (−360, 360))"))
 
     def beta(self, particles: Particles | None = None) -> np.ndarray:
         th, ph = self.theta_deg, self.phi_deg
@@ -58,25 +61,23 @@ class StatisticalVibration(BaseModel):
         return np.outer(v, v) * cos
 
 
-class HarmonicVibration(BaseModel):
+class HarmonicVibration(InputModel):
     """Sinusoidal floor motion ẋ_i = A_i d_i ω sin(d_i ω t + ξ_i) (4.51) mapped to B by (4.52).
 
     d_n = 1; d_t, d_τ are integer multipliers.  Needs ``particles.diameter_m``.
     """
 
-    model_config = ConfigDict(extra="forbid")
-
     kind: Literal["harmonic"] = "harmonic"
-    frequency_hz: float = Field(gt=0.0, description="ω/2π")
-    amplitude_n_m: float = Field(0.0, ge=0.0)
-    amplitude_t_m: float = Field(0.0, ge=0.0)
-    amplitude_tau_m: float = Field(0.0, ge=0.0)
-    multiplier_t: int = Field(1, ge=1, description="d_1")
-    multiplier_tau: int = Field(1, ge=1, description="d_2")
-    phase_n_deg: float = 0.0
-    phase_t_deg: float = 0.0
-    phase_tau_deg: float = 0.0
-    gravity_m_s2: float = Field(9.81, gt=0.0)
+    frequency_hz: Real = Field(gt=0.0, le=1e6, description="ω/2π, at most 1 MHz")
+    amplitude_n_m: Real = Field(0.0, ge=0.0, le=1.0, description="A_n in m, at most 1 m")
+    amplitude_t_m: Real = Field(0.0, ge=0.0, le=1.0, description="A_t in m, at most 1 m")
+    amplitude_tau_m: Real = Field(0.0, ge=0.0, le=1.0, description="A_τ in m, at most 1 m")
+    multiplier_t: Integer = Field(1, ge=1, le=1000, description="d_1")
+    multiplier_tau: Integer = Field(1, ge=1, le=1000, description="d_2")
+    phase_n_deg: Phase = Field(0.0, description="ξ_n (any finite angle, reduced exactly into (−360, 360))")
+    phase_t_deg: Phase = Field(0.0, description="ξ_t (any finite angle, reduced exactly into (−360, 360))")
+    phase_tau_deg: Phase = Field(0.0, description="ξ_τ (any finite angle, reduced exactly into (−360, 360))")
+    gravity_m_s2: Real = Field(9.81, gt=0.0, le=1e3, description="g in m/s², at most 1000")
 
     def dimensional_B(self) -> np.ndarray:
         """B_ij = ½ A_i A_j d_i d_j ω² cos(ξ_i − ξ_j) if d_i = d_j, else 0 (4.52), in m²/s²."""
@@ -94,13 +95,23 @@ class HarmonicVibration(BaseModel):
         return self.dimensional_B() / (particles.diameter_m * self.gravity_m_s2)
 
 
-class TensorVibration(BaseModel):
+class TensorVibration(InputModel):
     """β = B/(σg) given directly as a symmetric positive semi-definite 3×3 matrix in (t, τ, n)."""
 
-    model_config = ConfigDict(extra="forbid")
-
     kind: Literal["tensor"] = "tensor"
-    beta_matrix: list[list[float]] = Field(alias="beta", description="3×3, rows/columns (t, τ, n)")
+    beta_matrix: list[list[Real]] = Field(alias="beta", description=(
+        f"3×3, rows/columns (t, τ, n); symmetric positive semi-definite, tr/3 <= {MAX_ENERGY:g}"))
+
+    @field_validator("beta_matrix", mode="before")
+    @classmethod
+    def _three_by_three(cls, value):
+        """The shape first (before every element is checked), so that no input is walked at length."""
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"beta must be a 3×3 list of lists of numbers, got a {type(value).__name__}")
+        if len(value) != 3 or not all(isinstance(r, (list, tuple)) and len(r) == 3 for r in value):
+            rows = [len(r) if isinstance(r, (list, tuple)) else type(r).__name__ for r in value[:10]]
+            raise ValueError(f"beta must be a 3×3 list of lists of numbers, got {len(value)} rows {rows}")
+        return value
 
     @field_validator("beta_matrix")
     @classmethod
@@ -110,6 +121,8 @@ class TensorVibration(BaseModel):
             raise ValueError(f"beta must be 3×3, got shape {b.shape}")
         if not np.all(np.isfinite(b)):
             raise ValueError("beta must be finite")
+        if np.trace(b) / 3.0 > MAX_ENERGY:
+            raise ValueError(f"beta must have tr(beta)/3 <= {MAX_ENERGY:g} (the energy E), got {np.trace(b) / 3.0:g}")
         scale = max(1.0, float(np.abs(b).max()))
         if np.abs(b - b.T).max() > 1e-12 * scale:
             raise ValueError("beta must be symmetric (B_ij = B_ji, (3.19))")
@@ -125,10 +138,10 @@ class TensorVibration(BaseModel):
         return 0.5 * (b + b.T)
 
 
-def _vibration_kind(value) -> str:
+def _vibration_kind(value) -> str | None:
     if isinstance(value, dict):
         if "kind" in value:
-            return value["kind"]
+            return value["kind"] if isinstance(value["kind"], str) else None  # None: "no valid kind"
         if "beta" in value or "beta_matrix" in value:
             return "tensor"
         if "frequency_hz" in value:
