@@ -1,0 +1,25 @@
+"""Discrete-element (DEM) simulations of a granmodel Problem on LAMMPS (optional extra ``dem``).
+
+    >>> from granmodel import Problem
+    >>> from granmodel.dem import DEMOptions, build, run          # doctest: +SKIP
+    >>> setup = build(Problem.from_file("examples/fig5_1.yaml"), {"frequency": 5})
+    >>> print(setup.input_text())                                # a complete LAMMPS input
+    >>> result = run(problem, {"frequency": 5}, out_dir="dem-out")  # needs: pip install "granmodel[dem]"
+
+``builder`` maps the problem onto LAMMPS (pure Python), ``analysis`` turns snapshots into the theory's
+profiles and summary, ``run`` drives the lammps module, ``engine`` finds LAMMPS and its MPI library,
+``cli`` adds the ``dem`` and ``compare`` commands.  Conventions: ``docs/dem.md``.
+"""
+from granmodel.dem.builder import DEMOptions, DEMSetup, build, describe
+from granmodel.dem.engine import INSTALL_HINT, LammpsUnavailableError, available
+
+
+def run(problem, options=None, out_dir="dem-out", progress=True, resume=True):
+    """Build and run the DEM of ``problem``; writes ``out_dir/result.json`` when complete."""
+    from granmodel.dem.run import run as _run
+
+    return _run(problem, options, out_dir, progress=progress, resume=resume)
+
+
+__all__ = ["DEMOptions", "DEMSetup", "INSTALL_HINT", "LammpsUnavailableError", "available", "build", "describe",
+           "run"]
