@@ -494,14 +494,47 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (1, printed by _Parser.error)
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT
+    interrupts = _Interrupts()
     try:
-        return args.func(args)
+        with interrupts:
+            code = args.func(args)
+        if interrupts.count:  # a KeyboardInterrupt swallowed on its way up (e.g. inside a compiled call)
+            raise KeyboardInterrupt
+        return code
     except (Exception, KeyboardInterrupt) as exc:  # the one error path: a line and a hint, no traceback
         if getattr(args, "debug", False):
             traceback.print_exc()
         code, message, hint = _classify(exc)
         print(f"error: {message}\nhint: {hint}", file=sys.stderr)
         return code
+
+
+class _Interrupts:
+    """SIGINT raises KeyboardInterrupt as usual, and is counted, so that an interrupt swallowed by
+    library code on its way up still ends the command with exit 130 (main thread only)."""
+
+    def __init__(self):
+        self.count, self.previous = 0, None
+
+    def _handler(self, signum, frame):
+        self.count += 1
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc_info):
+        if self.previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, self.previous)
+        return False
 
 
 if __name__ == "__main__":

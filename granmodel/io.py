@@ -3,7 +3,8 @@
 * :func:`atomic_write_bytes` / :func:`atomic_write_text`: the content is built in memory, written to a
   temporary file in the target's directory, flushed and fsync'ed, then ``os.replace``'d onto the
   target.  An interrupt (Ctrl-C) or a failure at any point leaves the old file as it was and removes
-  the temporary file; failures are raised as :class:`~granmodel.errors.OutputError`.
+  the temporary file; failures are raised as :class:`~granmodel.errors.OutputError`.  Ctrl-C during
+  a write is held back until the write has finished (or been undone) and then raised.
 * :func:`atomic_write_json`: strict JSON (``allow_nan=False``): non-finite numbers (NaN, ±inf) are
   written as ``null`` and the written data says where (a ``non_finite`` entry, see :func:`annotate`).
 * :func:`atomic_savefig`: a matplotlib figure, the same way.
@@ -13,7 +14,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -114,8 +117,37 @@ def _describe(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
+class _DeferredInterrupt:
+    """Hold back Ctrl-C (SIGINT) while a write and its clean-up run, then hand it to the handler
+    that was installed (Python's raises KeyboardInterrupt): no interrupt can fall between creating
+    the temporary file and removing or renaming it.  Only in the main thread and when a Python
+    handler is installed; otherwise a no-op."""
+
+    def __enter__(self):
+        self.received, self.previous = False, None
+        if threading.current_thread() is threading.main_thread() and callable(signal.getsignal(signal.SIGINT)):
+            self.previous = signal.signal(signal.SIGINT, self._hold)
+        return self
+
+    def _hold(self, signum, frame):
+        self.received = True
+
+    def __exit__(self, *exc_info):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            if self.received:
+                self.previous(signal.SIGINT, None)
+        return False
+
+
 def _atomic(path, writer) -> Path:
-    """Run ``writer(binary file)`` on a temporary file next to ``path`` and move it into place."""
+    """Run ``writer(binary file)`` on a temporary file next to ``path`` and move it into place
+    (Ctrl-C held back until the target is complete or untouched and the temporary file gone)."""
+    with _DeferredInterrupt():
+        return _atomic_now(path, writer)
+
+
+def _atomic_now(path, writer) -> Path:
     target = Path(path)
     if target.is_dir():
         raise OutputError(f"cannot write {target}: it is a directory")
