@@ -167,7 +167,7 @@ def test_no_import_cycles():
         stack.append(m)
         for n in sorted(graph[m]):
             if n == "granmodel":
-                continue  # importing the package itself is checked below
+                continue  # importing the package itself: checked below against what __init__ imports
             if state.get(n) == "open":
                 raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(n):] + [n]))
             if n not in state:
@@ -178,8 +178,14 @@ def test_no_import_cycles():
     for m in sorted(graph):
         if m not in state:
             visit(m)
-    inside = [m for m, deps in graph.items() if "granmodel" in deps and m != "granmodel"]
-    assert not inside, f"modules importing the top-level package (a cycle through granmodel/__init__): {inside}"
+    reached, todo = set(), ["granmodel"]  # what importing the package itself imports
+    while todo:
+        for n in graph[todo.pop()]:
+            if n not in reached:
+                reached.add(n)
+                todo.append(n)
+    inside = sorted(m for m in reached if "granmodel" in graph[m])
+    assert not inside, f"imported by granmodel/__init__ and importing it back (a cycle): {inside}"
 
 
 def test_no_private_attribute_used_across_modules():
