@@ -552,3 +552,14 @@ def test_the_console_script_prints_no_traceback_and_documents_exit_codes(tmp_pat
     assert helped.returncode == 0
     for code in ("0", "1", "2", "3", "130"):
         assert f"\n  {code} " in helped.stdout
+
+
+@pytest.mark.slow
+def test_the_deep_isotropic_bed_with_an_infinite_error_estimate_is_flagged_and_strict(tmp_path):
+    """The reported case: m_t = 200 was 'converged' with error_estimate: Infinity in its JSON."""
+    sol = solve(Problem.model_validate({**FIG51, "bed": {**FIG51["bed"], "mass_holdup": 200}}))
+    assert sol.converged and sol.status == "flagged"
+    sol.to_json(tmp_path / "deep.json")
+    data = strict_loads((tmp_path / "deep.json").read_text())
+    assert data["status"] == "flagged" and data["solver"]["error_estimate"] is None
+    assert any(f.startswith(("error_estimate_unavailable", "error_estimate_above_target")) for f in data["flags"])
