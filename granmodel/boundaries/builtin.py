@@ -142,7 +142,9 @@ class SquareParameters(_BumpyParameters):
     def _single_spacing(cls, data):
         if isinstance(data, dict) and "spacing" in data:
             data = dict(data)
-            data.setdefault("spacing_t", data.pop("spacing"))
+            if "spacing_t" in data:  # one of them would silently win
+                raise ValueError("give either 'spacing' or 'spacing_t' for a square array, not both")
+            data["spacing_t"] = data.pop("spacing")
         return data
 
     @field_validator("spacing_t")
