@@ -577,8 +577,24 @@ def _dump(data: dict, fmt: str, tmp_path) -> object:
     return path
 
 
+def _solve_cli(data: dict, fmt: str, tmp_path) -> None:
+    """``granmodel solve`` of an invalid config: exit 1, one message and no traceback, no output file."""
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    try:
+        path = _dump(data, fmt, tmp_path)
+    except (yaml.YAMLError, TypeError, ValueError):
+        return
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        code = main(["solve", str(path), "--json", str(tmp_path / "out.json")])
+    assert code == 1 and "Traceback" not in err.getvalue() and err.getvalue().startswith("error: "), err.getvalue()
+    assert not (tmp_path / "out.json").exists()
+
+
 @fuzz_settings()
-@given(case=invalid_configs(), route=st.sampled_from(["dict", "dict", "file", "replace"]),
+@given(case=invalid_configs(), route=st.sampled_from(["dict", "dict", "file", "replace", "cli"]),
        fmt=st.sampled_from(["yaml", "json"]))
 def test_mutated_configs_are_refused(case, route, fmt, tmp_path_factory):
     kind, data, replace, base = case
@@ -586,6 +602,9 @@ def test_mutated_configs_are_refused(case, route, fmt, tmp_path_factory):
     event(f"route: {route if route != 'replace' or replace is not None else 'dict'}")
     built = None
     with time_limit():
+        if route == "cli":
+            _solve_cli(data, fmt, tmp_path_factory.mktemp("cli"))
+            return
         try:
             if route == "replace" and replace is not None:
                 built = Problem.model_validate(base).replace(*replace)
