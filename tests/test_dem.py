@@ -266,3 +266,33 @@ def test_a_few_hundred_steps_move_the_floor_as_the_theory_says():
     assert np.allclose(disp, s.motion.displacement(t), atol=1e-9)
     assert np.allclose(v[bumps], s.motion.velocity(t), atol=1e-9)
     assert x[~bumps][:, 2].min() > -s.motion.amplitude[2] - 0.5
+
+
+@needs_lammps
+def test_an_interrupted_run_leaves_no_result_and_resumes(tmp_path, monkeypatch):
+    from granmodel.dem import run as run_module
+    from granmodel.dem.analysis import Accumulator as Acc
+
+    s = build(fig51(**{"bed.mass_holdup": 1.0}), {**FAST, "equilibration_periods": 2, "averaging_periods": 4,
+                                                   "blocks": 2, "samples_per_period": 2})
+    calls = {"n": 0}
+    original = Acc.add
+
+    def interrupted_add(self, z, v):
+        calls["n"] += 1
+        if calls["n"] > 5:  # inside the second block
+            raise KeyboardInterrupt
+        original(self, z, v)
+
+    monkeypatch.setattr(run_module.Accumulator, "add", interrupted_add)
+    with pytest.raises(KeyboardInterrupt):
+        run_module.run_setup(s, tmp_path, progress=False)
+    assert not (tmp_path / "result.json").exists()
+    assert (tmp_path / "checkpoint.json").exists() and (tmp_path / "in.lammps").exists()
+    monkeypatch.setattr(run_module.Accumulator, "add", original)
+    resumed = run_module.run_setup(s, tmp_path, progress=False)
+    assert (tmp_path / "result.json").exists()
+    assert resumed["checks"]["particles_lost"] == 0
+    assert resumed["checks"]["mass_holdup_simulated"] == pytest.approx(s.mass_holdup)
+    assert resumed["summary"]["mass_holdup"]["value"] == pytest.approx(s.mass_holdup)
+    assert 0.0 < resumed["checks"]["max_overlap"] < 0.2

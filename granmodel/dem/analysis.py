@@ -8,7 +8,9 @@ centres in horizontal slabs of width ``bin_width``:
 * ν = (number of centres in the slab) (π/6) / (A · width), time averaged;
 * u_i = ⟨c_i⟩, K_ij = ⟨c_i c_j⟩ − u_i u_j over the centres in the slab;  T = K_ii/3,
   T_t = K_tt, T_τ = K_ττ, T_n = K_nn;
-* the *base* values (``*_base``, ``u_t``, ``u_tau``) are those of the first slab [0, width);
+* the *base* values (``*_base``, ``u_t``, ``u_tau``) are those of the first slab [0, width); the
+  ``*_base_layer`` values average over the first particle diameter [0, 1) instead (the first slab
+  holds only centres sitting in the nests between bumps, so its ν is far below the continuum's ν(0));
 * ν_max is the largest slab ν and β_d the centre of that slab; β is the height below which 99 % of
   the mass lies (linear in the cumulative slab masses); mass_flow_t = Σ ν u_t · width = the mean
   momentum along t per unit floor area.
@@ -40,7 +42,7 @@ class Accumulator:
         self.below = 0
         self.particles = 0
 
-    def _grow(self, n: int) -> None:
+    def grow(self, n: int) -> None:
         if n > len(self.count):
             extra = n - len(self.count)
             self.count = np.concatenate([self.count, np.zeros(extra)])
@@ -54,7 +56,7 @@ class Accumulator:
         self.below += int(np.count_nonzero(idx < 0))
         idx = np.clip(idx, 0, None)
         n = int(idx.max()) + 1 if len(idx) else 0
-        self._grow(n)
+        self.grow(n)
         self.count[:n] += np.bincount(idx, minlength=n)
         for i in range(3):
             self.sum_v[:n, i] += np.bincount(idx, weights=v[:, i], minlength=n)
@@ -70,7 +72,7 @@ class Accumulator:
     def merged(self, other: "Accumulator") -> "Accumulator":
         out = Accumulator(self.bin_width)
         n = max(len(self.count), len(other.count))
-        out._grow(n)
+        out.grow(n)
         for acc in (self, other):
             m = len(acc.count)
             out.count[:m] += acc.count
@@ -121,13 +123,20 @@ class Accumulator:
         edges = np.arange(len(mass)) * bw
         beta = float(np.interp(MASS_FRACTION * total, mass, edges)) if total > 0 else math.nan
         per_area = PARTICLE_VOLUME / (max(self.samples, 1) * area)
+        layer = min(len(nu), max(1, int(round(1.0 / bw))))  # the first particle diameter above the crowns
+        n_layer = self.count[:layer].sum()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u_l = self.sum_v[:layer].sum(axis=0) / n_layer
+            K_l = self.sum_vv[:layer].sum(axis=0) / n_layer - np.outer(u_l, u_l)
         out = {"T_sqrt_base": p["T_sqrt"][0], "T_base": p["T"][0], "T_n_base": p["T_n"][0],
                "T_t_base": p["T_t"][0], "T_tau_base": p["T_tau"][0], "nu_base": nu[0], "nu_max": nu[i_max],
                "beta_d": p["z"][i_max], "beta": beta, "u_t": p["u_t"][0], "u_tau": p["u_tau"][0],
                "slip": math.hypot(p["u_t"][0], p["u_tau"][0]), "u_t_base": p["u_t"][0],
                "u_tau_base": p["u_tau"][0], "mass_flow_t": self.momentum[0] * per_area,
                "mass_flow_tau": self.momentum[1] * per_area, "mass_holdup": total,
-               "fraction_below_crowns": self.below / max(self.particles, 1)}
+               "fraction_below_crowns": self.below / max(self.particles, 1),
+               "nu_base_layer": nu[:layer].mean(), "T_base_layer": np.trace(K_l) / 3.0,
+               "T_sqrt_base_layer": math.sqrt(np.trace(K_l) / 3.0) if n_layer else math.nan}
         return {k: float(v) for k, v in out.items()}
 
 
