@@ -18,6 +18,7 @@ from granmodel.errors import InputError
 COMPARE_KEYS = ("T_sqrt_base", "T_n_base", "T_t_base", "T_tau_base", "nu_base", "nu_max", "beta_d", "beta",
                 "u_t", "u_tau", "mass_flow_t", "mass_flow_tau")
 THEORY_CLOSURES = ("isotropic", "anisotropic")
+COLORS = {"isotropic": "tab:blue", "anisotropic": "tab:orange"}
 
 
 def load_config(path) -> tuple[Problem, dict]:
@@ -110,7 +111,7 @@ def _plot(comparison: dict, result: dict, path) -> None:
         for closure, th in comparison["theories"].items():
             p = th.get("profiles", {})
             if key in p:
-                ax.plot(p[key], p["z"], label=closure)
+                ax.plot(p[key], p["z"], label=closure, color=COLORS.get(closure))
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("z (σ, above the bump crowns)")
