@@ -504,7 +504,7 @@ def main(argv=None) -> int:
     except (Exception, KeyboardInterrupt) as exc:  # the one error path: a line and a hint, no traceback
         if getattr(args, "debug", False):
             traceback.print_exc()
-        code, message, hint = _classify(exc)
+        code, message, hint = _classify(KeyboardInterrupt() if interrupts.count else exc)
         print(f"error: {message}\nhint: {hint}", file=sys.stderr)
         return code
 
