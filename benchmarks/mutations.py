@@ -20,7 +20,7 @@ Before the mutations the script checks that (1) the copy's ``granmodel`` is the 
 (not the editable install of the working tree), (2) a sanity mutation that breaks the import
 is caught and (3) the unmutated copy passes.
 
-    python benchmarks/mutations.py                      # everything, one job (≈ 30–40 min)
+    python benchmarks/mutations.py                      # everything, one job (≈ 25 min)
     python benchmarks/mutations.py --only tensor-bulk-P --only iso-q0-10pc
     python benchmarks/mutations.py --exclude-pins --json out.json --jobs 2
     python benchmarks/mutations.py --list               # the table, without running anything
@@ -330,8 +330,8 @@ def _extract(archive: bytes, dest: Path) -> None:
         tar.extractall(dest, filter="data") if sys.version_info >= (3, 12) else tar.extractall(dest)
 
 
-def _test_files(copy: Path, exclude_pins: bool) -> list[str]:
-    present = sorted(p.name for p in (copy / "tests").glob("test_*.py"))
+def _test_files(copy: Path, exclude_pins: bool, ignore=()) -> list[str]:
+    present = sorted(p.name for p in (copy / "tests").glob("test_*.py") if f"tests/{p.name}" not in ignore)
     known = [f for f in ORDER if f in present]
     rest = [f for f in present if f not in ORDER and f != PINS]
     files = known + rest + ([PINS] if PINS in present and not exclude_pins else [])
@@ -355,9 +355,9 @@ def _first_failure(output: str) -> str:
     return f"(no test id) {m.group(1)[:120]}" if m else "(no test id)"
 
 
-def _run_suite(copy: Path, exclude_pins: bool, timeout: float) -> tuple[int | None, str]:
+def _run_suite(copy: Path, exclude_pins: bool, timeout: float, ignore=()) -> tuple[int | None, str]:
     cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-m", "not slow",
-           "--hypothesis-seed=0", *_test_files(copy, exclude_pins)]
+           "--hypothesis-seed=0", *_test_files(copy, exclude_pins, ignore)]
     proc = subprocess.Popen(cmd, cwd=copy, env=_env(copy), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
     try:
@@ -398,7 +398,7 @@ def run_one(m: Mutation | None, archive: bytes, args) -> Result:
             if err:
                 res.status, res.detail = "not applicable", err
                 return res
-        rc, out = _run_suite(copy, args.exclude_pins, args.timeout)
+        rc, out = _run_suite(copy, args.exclude_pins, args.timeout, args.ignore)
         if m is None:
             res.status = "baseline-pass" if rc == 0 else "baseline-fail"
             res.first_failure = "" if rc == 0 else _first_failure(out)
@@ -461,6 +461,22 @@ def _rates(results: list[Result]) -> dict:
             "caught_pct": 100.0 * len(caught) / n, "caught_without_pins_pct": 100.0 * len(physics) / n}
 
 
+def markdown(data: dict, notes: dict | None = None) -> str:
+    """The results of a ``--json`` file as the markdown table of docs/testing.md."""
+    notes = notes or {}
+    rows = ["| id | category | description | result |", "|---|---|---|---|"]
+    for r in data["results"]:
+        if r["status"] == "caught":
+            where = r["first_failure"].replace("tests/", "", 1)
+            result = f"caught by `{where}`" + (" (**pins only**)" if r["pins_only"] else "")
+        elif r["status"] == "survived":
+            result = "**survived**" + (f": {notes[r['id']]}" if r["id"] in notes else "")
+        else:
+            result = f"**{r['status']}**: {r['detail']}"
+        rows.append(f"| `{r['id']}` | {r['category']} | {r['description']} | {result} |")
+    return "\n".join(rows)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", action="append", default=[], help="run only this mutation id (repeatable)")
@@ -471,10 +487,17 @@ def main(argv=None) -> int:
     ap.add_argument("--overlay", action="append", default=[],
                     help="copy this repository file from the working tree over the copy (for new tests "
                          "not committed yet; never a source file under test)")
+    ap.add_argument("--ignore", action="append", default=[],
+                    help="leave this test file out (e.g. one that does not import in the committed tree); "
+                         "reported in the output")
     ap.add_argument("--no-checks", action="store_true", help="skip the import, sanity and baseline checks")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per suite run (timeout = caught)")
     ap.add_argument("--list", action="store_true", help="print the table and exit")
+    ap.add_argument("--markdown", type=Path, help="print the results of this --json file as markdown and exit")
     args = ap.parse_args(argv)
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return 0
 
     table = [Mutation(*row) for row in MUTATIONS]
     ids = [m.id for m in table]
@@ -492,8 +515,13 @@ def main(argv=None) -> int:
         if overlay.startswith("granmodel/"):
             raise SystemExit("--overlay is for test files; the sources under test come from the committed tree")
 
-    archive = _archive(args.ref)
+    commit = subprocess.run(["git", "rev-parse", args.ref], cwd=REPO, check=True, capture_output=True,
+                            text=True).stdout.strip()
+    archive = _archive(commit)
+    print(f"mutating the committed tree {args.ref} = {commit}", flush=True)
     t0 = time.perf_counter()
+    for ignored in args.ignore:
+        print(f"!!! test file left out: {ignored}", flush=True)
     checks = []
     if not args.no_checks:
         print("import check:", check_import_source(archive), flush=True)
@@ -534,7 +562,8 @@ def main(argv=None) -> int:
              f"/{rates['applicable']} ({rates['caught_without_pins_pct']:.1f} %)")
           + f"; wall time {total:.0f} s")
     if args.json:
-        args.json.write_text(json.dumps({"ref": args.ref, "exclude_pins": args.exclude_pins, "seconds": total,
+        args.json.write_text(json.dumps({"ref": args.ref, "commit": commit, "exclude_pins": args.exclude_pins, "ignored": args.ignore,
+                                         "seconds": total,
                                          "rates": rates, "checks": [asdict(r) for r in checks],
                                          "results": [asdict(r) for r in results]}, indent=1))
     return 0

@@ -142,6 +142,17 @@ def test_lever_arm_is_the_centre_distance_at_contact(r):
     assert b.contact_distance() == pytest.approx((1.0 / r + 1.0) / 2.0, rel=1e-14)
 
 
+@pytest.mark.parametrize("r", [0.25, 0.5, 1.0, 2.0, 4.0])
+def test_no_touch_radius_is_where_a_touching_particle_reaches_the_base(r):
+    """(3.59): a flow particle (diameter r = σ/d) touching a hemisphere (diameter 1, centre on the flat
+    base) with its centre at horizontal distance l sits at height ((1 + r)²/4 − l²)^{1/2}; at l = l_max it
+    just touches the base plane, height r/2."""
+    from granmodel.geometry.lattice import no_touch_radius
+
+    l_max = no_touch_radius(r)
+    assert sqrt((1 + r) ** 2 / 4 - l_max**2) == pytest.approx(r / 2, rel=1e-12)
+
+
 SYMMETRIC_ARRAYS = [
     {"kind": "square", "spacing_t": 0.2, "size_ratio": 1.0, "restitution": 0.9},
     {"kind": "skew", "spacing_t": 0.1, "spacing_alpha": 0.1, "angle_deg": 70.0, "size_ratio": 1.0,
