@@ -1,4 +1,4 @@
-"""Command line: granmodel demo | solve | sweep | relax | shear | figures | validate | list | schema."""
+"""Command line: granmodel demo | solve | sweep | relax | shear | figures | validate | list | schema | dem | compare."""
 from __future__ import annotations
 
 import argparse
@@ -490,6 +490,9 @@ def main(argv=None) -> int:
     sub.add_parser("list", help="registered models, closures, boundaries, radial distributions").set_defaults(
         func=cmd_list)
     sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
+    from granmodel.dem.cli import add_commands as add_dem_commands  # dem, compare (LAMMPS only when run)
+
+    add_dem_commands(sub)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (1, printed by _Parser.error)
