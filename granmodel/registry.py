@@ -9,7 +9,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from importlib.metadata import entry_points
 
-
 from granmodel.errors import UnknownPluginError
 
 __all__ = ["Registry", "UnknownPluginError", "boundaries", "closures", "model_name", "models",

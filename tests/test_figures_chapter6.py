@@ -1,6 +1,6 @@
 """The Chapter 6 figure specifications: complete, and every swept field and output exists."""
-from granmodel.cli import main
 from granmodel import registry
+from granmodel.cli import main
 from granmodel.figures import chapter6
 
 SPECIAL = {"6.1", "6.3", "6.38"}  # velocity distributions; the optimum-θ maximisation

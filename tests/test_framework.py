@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pytest
 
 import granmodel
 from granmodel import ModelMismatchError, NewtonSolver, Problem, Simulation, registry, solve
-from typing import Literal
-
 from granmodel.boundaries.builtin import SquareArray, SquareParameters
 from granmodel.boundaries.transfer import TransferRates
 from tests.conftest import FIG51
@@ -144,9 +143,16 @@ def _modules() -> dict[str, Path]:
 
 
 def _imports(path: Path, modules: dict) -> set[str]:
-    """granmodel modules imported anywhere in the file (module level and inside functions)."""
+    """granmodel modules imported anywhere in the file (module level and inside functions), except under
+    ``if TYPE_CHECKING:`` (annotations only, never executed)."""
     found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    tree = ast.parse(path.read_text())
+    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                   and isinstance(block.test, ast.Name) and block.test.id == "TYPE_CHECKING"
+                   for stmt in block.body for n in ast.walk(stmt)}
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             found |= {a.name for a in node.names if a.name.startswith("granmodel")}
         elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("granmodel") \

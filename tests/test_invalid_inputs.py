@@ -35,8 +35,7 @@ from granmodel.errors import InputError
 from granmodel.geometry.lattice import BumpLattice, gauss_reduce
 from granmodel.parameters.problem import Problem, load_mapping
 from granmodel.parameters.types import valid_keys
-from granmodel.parameters.vibration import HarmonicVibration, StatisticalVibration, TensorVibration
-from granmodel.parameters.vibration import _vibration_kind
+from granmodel.parameters.vibration import HarmonicVibration, StatisticalVibration, TensorVibration, _vibration_kind
 from tests.conftest import FIG51, budget
 
 REFUSED = (ValidationError, InputError)

@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
-from tests.helpers import least_second_moment
 from tests.conftest import FIG51, solved_settings
+from tests.helpers import least_second_moment
 
 BASE = Problem.model_validate({**FIG51, "closure": "anisotropic"})
 angles = st.floats(5.0, 85.0)

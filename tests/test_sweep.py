@@ -1,8 +1,8 @@
 """Sweeps and the one-field maximiser (granmodel.sweep) on the isotropic model."""
 import numpy as np
 
-from granmodel.parameters.problem import Problem
 from granmodel import maximise, sweep
+from granmodel.parameters.problem import Problem
 from tests.conftest import FIG51
 
 

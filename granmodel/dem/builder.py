@@ -329,7 +329,6 @@ class DEMSetup:
 
     def model_commands(self) -> str:
         """Groups, contacts, gravity, integration and the base motion (after create or read_restart)."""
-        k = self.stiffness
         m = self.motion
         w = m.multiplier * m.omega
         names = ("x", "y", "z")

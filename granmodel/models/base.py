@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -32,9 +32,10 @@ from granmodel.boundaries.base import QuadratureOptions
 from granmodel.errors import ModelMismatchError
 from granmodel.layout import NamedLayout
 
-# The pipeline passes itself ("Simulation", granmodel.simulation) to the hooks below; they return
-# "NewtonResult" (granmodel.solvers.newton) and read "Solution" (granmodel.solution).  Named in strings
-# only: models never import the pipeline.
+if TYPE_CHECKING:  # annotations only: models never import the pipeline at run time
+    from granmodel.simulation import Simulation
+    from granmodel.solution import Solution
+    from granmodel.solvers.newton import NewtonResult
 
 
 @dataclass(frozen=True)

@@ -37,3 +37,17 @@ def wall_symbols(P: dict, n_nodes: int):
     """(β 3×3, rule arrays, Π 2×2) from the unpacked symbolic parameters."""
     rule = RuleArrays(ca.reshape(P["monomials"], n_nodes, 6), P["weights"], P["mu"], ca.reshape(P["I3"], 3, 9))
     return symmetric_from_pairs(P["beta"]), rule, symmetric_2d_from_pairs(P["projector"])
+
+
+def inclined_bed_parameters(n_nodes: int) -> list:
+    """Parameter blocks of a bed on a wall, inclined by Φ: m_t, e, the wall's blocks, cos Φ, sin Φ and the
+    contact distance σ̄ (the lever arm of the velocity-gradient term of M, (3.29), (3.32))."""
+    return [("m_t", 1), ("e", 1)] + wall_parameters(n_nodes) + [("cos_phi", 1), ("sin_phi", 1),
+                                                              ("contact_distance", 1)]
+
+
+def inclined_bed_values(setup, n_nodes: int, inclination_rad: float | None = None) -> dict:
+    """Values of :func:`inclined_bed_parameters` (Φ from the problem unless given, for continuation in Φ)."""
+    phi = np.radians(setup.problem.bed.inclination_deg) if inclination_rad is None else inclination_rad
+    return {"m_t": setup.mass_holdup, "e": setup.restitution, **wall_values(setup, n_nodes),
+            "cos_phi": np.cos(phi), "sin_phi": np.sin(phi), "contact_distance": setup.boundary.contact_distance()}

@@ -24,7 +24,6 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Strict, ValidationE
 from pydantic_core import PydanticCustomError
 
 
-
 def _kind(value: Any) -> str:
     return "a boolean" if isinstance(value, bool) else f"a {type(value).__name__}"
 

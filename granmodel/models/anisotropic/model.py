@@ -35,7 +35,6 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from granmodel.boundaries import transfer
 from granmodel.closures.base import ClosureSpec
 from granmodel.closures.tensor import as_sx
 from granmodel.discretisation.meshes import zeta_mesh
@@ -44,7 +43,7 @@ from granmodel.layout import NamedLayout, deviator_from_pairs, trace_and_deviato
 from granmodel.models.anisotropic import components as comp
 from granmodel.models.anisotropic.outputs import KHAT, PROFILES, SUMMARY, AnisotropicOutputs
 from granmodel.models.base import Coordinate, Model
-from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
+from granmodel.models.common import inclined_bed_parameters, inclined_bed_values, logit_packing, wall_symbols
 from granmodel.models.outputs import TOP_VOLUME_FRACTION
 from granmodel.solvers.continuation import geometric_continuation
 from granmodel.solvers.newton import NewtonResult
@@ -87,14 +86,10 @@ class AnisotropicFreeSurface(Model):
 
     @cached_property
     def parameters(self) -> NamedLayout:
-        return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes)
-                           + [("cos_phi", 1), ("sin_phi", 1), ("contact_distance", 1)])
+        return NamedLayout(inclined_bed_parameters(self.n_nodes))
 
     def parameter_values(self, setup, inclination_rad: float | None = None) -> np.ndarray:
-        phi = np.radians(setup.problem.bed.inclination_deg) if inclination_rad is None else inclination_rad
-        return self.parameters.pack(m_t=setup.mass_holdup, e=setup.restitution, **wall_values(setup, self.n_nodes),
-                                    cos_phi=np.cos(phi), sin_phi=np.sin(phi),
-                                    contact_distance=setup.boundary.contact_distance())
+        return self.parameters.pack(**inclined_bed_values(setup, self.n_nodes, inclination_rad))
 
     def mesh(self, n_intervals: int, grading: float) -> np.ndarray:
         return zeta_mesh(n_intervals, grading, self.zeta_top)

@@ -28,7 +28,6 @@ M and F, D once χ is eliminated, leaving
 from __future__ import annotations
 
 from functools import cached_property
-
 from math import pi, sqrt
 
 import casadi as ca

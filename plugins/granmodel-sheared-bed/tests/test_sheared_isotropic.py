@@ -4,14 +4,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from granmodel_sheared_bed import ShearedIsotropic
+from granmodel_sheared_bed.components import shear_components
 
 from granmodel import Problem, registry, solve
 from granmodel.closures import tensor
 from granmodel.closures.isotropic import IsotropicJR85
 from granmodel.closures.radial import LunSavage
 from granmodel.models.base import ModelMismatchError
-from granmodel_sheared_bed import ShearedIsotropic
-from granmodel_sheared_bed.components import shear_components
 
 EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 INCLINATION = 5.0

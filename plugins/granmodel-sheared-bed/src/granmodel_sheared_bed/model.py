@@ -27,6 +27,8 @@ the model is granmodel's ``isotropic`` model (uniform slip).  README.md has the 
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import casadi as ca
 import numpy as np
 
@@ -34,11 +36,10 @@ from granmodel.closures import tensor
 from granmodel.closures.tensor import as_sx
 from granmodel.layout import NamedLayout, pairs_of
 from granmodel.models.base import Model, ModelMismatchError, ProblemSetup
-from granmodel.models.common import wall_parameters, wall_symbols, wall_values
+from granmodel.models.common import inclined_bed_parameters, inclined_bed_values, wall_symbols
 from granmodel.models.isotropic import IsotropicFreeSurface
 from granmodel.solvers.continuation import geometric_continuation
 from granmodel.solvers.newton import NewtonResult
-
 from granmodel_sheared_bed.components import ELASTIC, shear_components
 from granmodel_sheared_bed.outputs import PROFILES, SUMMARY, VELOCITY_KEYS, ShearedOutputs
 
@@ -77,16 +78,12 @@ class ShearedIsotropic(IsotropicFreeSurface):
                     "transmits no tangential momentum down the slope (t), so it cannot hold an inclined bed "
                     "(M_t = S_nt(0) = −m_t sin Φ has no solution)")
 
-    @property
+    @cached_property
     def parameters(self) -> NamedLayout:
-        return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes)
-                           + [("cos_phi", 1), ("sin_phi", 1), ("contact_distance", 1)])
+        return NamedLayout(inclined_bed_parameters(self.n_nodes))
 
     def parameter_values(self, setup, inclination_rad: float | None = None) -> np.ndarray:
-        phi = np.radians(setup.problem.bed.inclination_deg) if inclination_rad is None else inclination_rad
-        return self.parameters.pack(m_t=setup.mass_holdup, e=setup.restitution, **wall_values(setup, self.n_nodes),
-                                    cos_phi=np.cos(phi), sin_phi=np.sin(phi),
-                                    contact_distance=setup.boundary.contact_distance())
+        return self.parameters.pack(**inclined_bed_values(setup, self.n_nodes, inclination_rad))
 
     def local_parameters(self, p):
         P = self.parameters.unpack(p)
