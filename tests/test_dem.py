@@ -250,10 +250,11 @@ def test_a_few_hundred_steps_move_the_floor_as_the_theory_says():
         steps = 300
         lmp.command(f"run {steps}")
         t = lmp.get_thermo("time")
-        x = np.asarray(lmp.numpy.extract_atom("x"), float)
-        v = np.asarray(lmp.numpy.extract_atom("v"), float)
-        typ = np.asarray(lmp.numpy.extract_atom("type"))
-        ids = np.asarray(lmp.numpy.extract_atom("id"))
+        # copies: extract_atom returns views of LAMMPS's memory, freed by close()
+        x = np.array(lmp.numpy.extract_atom("x"), float)
+        v = np.array(lmp.numpy.extract_atom("v"), float)
+        typ = np.array(lmp.numpy.extract_atom("type"))
+        ids = np.array(lmp.numpy.extract_atom("id"))
         natoms = lmp.get_natoms()
     finally:
         lmp.close()
