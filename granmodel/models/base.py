@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
@@ -32,10 +32,9 @@ from granmodel.boundaries.base import QuadratureOptions
 from granmodel.errors import ModelMismatchError
 from granmodel.layout import NamedLayout
 
-if TYPE_CHECKING:  # annotations only: models never import the pipeline at run time
-    from granmodel.simulation import Simulation
-    from granmodel.solution import Solution
-    from granmodel.solvers.newton import NewtonResult
+# The hooks below receive the pipeline (a granmodel.simulation.Simulation, "sim"), read a
+# granmodel.solution.Solution and return granmodel.solvers.newton.NewtonResult: named here, not imported
+# (models never know the pipeline).
 
 
 @dataclass(frozen=True)
@@ -180,13 +179,13 @@ class Model(ABC):
         """The :class:`~granmodel.models.outputs.Outputs` of a discrete solution."""
 
     @abstractmethod
-    def initial_guess(self, sim: "Simulation", mass_holdup: float | None = None) -> np.ndarray:
+    def initial_guess(self, sim, mass_holdup: float | None = None) -> np.ndarray:
         """Cold-start unknowns (for the bed of ``mass_holdup`` if given, for continuation).  Raises
         :class:`~granmodel.errors.NotConvergedError` if no guess can be built (e.g. the solve it starts
         from did not converge): the pipeline then tries the fallback, and else reports not converged."""
 
     @abstractmethod
-    def warm_state(self, sim: "Simulation", solution: "Solution"):
+    def warm_state(self, sim, solution):
         """Unknowns on ``sim``'s discretisation from a previous solution of this model on another mesh
         (the pipeline reuses the unknowns as they are on the same mesh), or None if it cannot be used."""
 
@@ -202,11 +201,11 @@ class Model(ABC):
         """(extra summary keys, extra profiles) of the compact bed beyond the common ones."""
         return {}, {}
 
-    def cold_start(self, sim: "Simulation") -> "NewtonResult | None":
+    def cold_start(self, sim):
         """A model-specific cold solve, or None for: initial guess, damped Newton."""
         return None
 
-    def fallback(self, sim: "Simulation") -> "NewtonResult | None":
+    def fallback(self, sim):
         """What to try when the direct cold solve fails (None: nothing): continuation in m_t from a shallow bed."""
         return sim.mass_continuation()
 
@@ -221,6 +220,6 @@ class Model(ABC):
     def discretisation_error(self, summary: dict, other: dict, setup: ProblemSetup) -> float:
         """Max relative change of the summary between this mesh and the half mesh."""
 
-    def refine_domain(self, solution: "Solution"):
+    def refine_domain(self, solution):
         """(Problem with a larger domain, why) if ``solution`` shows the domain was too small, else None."""
         return None

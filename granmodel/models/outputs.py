@@ -60,6 +60,18 @@ def slip_direction_deg(u_t: float, u_tau: float, w0: float) -> float:
     return float(np.degrees(np.arctan2(u_tau, u_t))) if resolved else 0.0
 
 
+def summary_change(summary: dict, other: dict, keys, velocity_keys, velocity_floor: float, mass_holdup: float) -> float:
+    """Max relative change of ``keys`` between two summaries; the four ``u_*`` keys of ``velocity_keys``
+    relative to the largest of them and the mass flows to the larger flow, each at least ``velocity_floor``
+    T^½(0) (× m_t for flows): in a motionless bed u is zero only to the Newton tolerance."""
+    floor = velocity_floor * summary["T_sqrt_base"]
+    scale_u = max(max(abs(summary[k]) for k in velocity_keys if k.startswith("u_")), floor)
+    scale_flow = max(abs(summary["mass_flow_t"]), abs(summary["mass_flow_tau"]), floor * mass_holdup)
+    errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in keys]
+    errs += [abs(summary[k] - other[k]) / (scale_flow if k.startswith("mass") else scale_u) for k in velocity_keys]
+    return float(max(errs))
+
+
 class Outputs(ABC):
     """Evaluate a collocation solution X of a model at any value of its coordinate or height."""
 

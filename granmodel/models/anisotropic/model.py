@@ -44,7 +44,7 @@ from granmodel.models.anisotropic import components as comp
 from granmodel.models.anisotropic.outputs import KHAT, PROFILES, SUMMARY, AnisotropicOutputs
 from granmodel.models.base import Coordinate, Model
 from granmodel.models.common import inclined_bed_parameters, inclined_bed_values, logit_packing, wall_symbols
-from granmodel.models.outputs import TOP_VOLUME_FRACTION
+from granmodel.models.outputs import TOP_VOLUME_FRACTION, summary_change
 from granmodel.solvers.continuation import geometric_continuation
 from granmodel.solvers.newton import NewtonResult
 
@@ -323,12 +323,7 @@ class AnisotropicFreeSurface(Model):
 
     def discretisation_error(self, summary: dict, other: dict, setup) -> float:
         """Max relative change of the summary; velocities and mass flows against floors (VELOCITY_FLOOR)."""
-        floor = VELOCITY_FLOOR * summary["T_sqrt_base"]
-        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS[:4]), floor)
-        scale_flow = max(abs(summary["mass_flow_t"]), abs(summary["mass_flow_tau"]), floor * setup.mass_holdup)
-        errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in ERROR_KEYS]
-        errs += [abs(summary[k] - other[k]) / (scale_flow if k.startswith("mass") else scale_u) for k in VELOCITY_KEYS]
-        return float(max(errs))
+        return summary_change(summary, other, ERROR_KEYS, VELOCITY_KEYS, VELOCITY_FLOOR, setup.mass_holdup)
 
     def refine_domain(self, solution):
         """While the bed at the truncation is denser than the top definition ν = 1e-6, ζ_top + 10 (flat beds,

@@ -38,6 +38,7 @@ from granmodel.layout import NamedLayout, pairs_of
 from granmodel.models.base import Model, ModelMismatchError, ProblemSetup
 from granmodel.models.common import inclined_bed_parameters, inclined_bed_values, wall_symbols
 from granmodel.models.isotropic import IsotropicFreeSurface
+from granmodel.models.outputs import summary_change
 from granmodel.solvers.continuation import geometric_continuation
 from granmodel.solvers.newton import NewtonResult
 from granmodel_sheared_bed.components import ELASTIC, shear_components
@@ -301,9 +302,4 @@ class ShearedIsotropic(IsotropicFreeSurface):
 
     def discretisation_error(self, summary: dict, other: dict, setup) -> float:
         """Max relative change of the summary; velocities and mass flows against floors (VELOCITY_FLOOR)."""
-        floor = VELOCITY_FLOOR * summary["T_sqrt_base"]
-        scale_u = max(max(abs(summary[k]) for k in VELOCITY_KEYS[:4]), floor)
-        scale_flow = max(abs(summary["mass_flow_t"]), abs(summary["mass_flow_tau"]), floor * setup.mass_holdup)
-        errs = [abs(summary[k] - other[k]) / max(abs(summary[k]), 1e-12) for k in ERROR_KEYS]
-        errs += [abs(summary[k] - other[k]) / (scale_flow if k.startswith("mass") else scale_u) for k in VELOCITY_KEYS]
-        return float(max(errs))
+        return summary_change(summary, other, ERROR_KEYS, VELOCITY_KEYS, VELOCITY_FLOOR, setup.mass_holdup)
