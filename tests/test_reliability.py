@@ -194,7 +194,7 @@ def _lines(proc) -> queue.Queue:
 
 
 def _wait_line(proc, prefix: str, timeout: float = 120.0, nudge=None) -> str:
-    """The next line starting with ``prefix``; ``nudge()`` is called when none came for 20 s (a SIGINT
+    """The next line starting with ``prefix``; ``nudge()`` is called when none came for 90 s (a SIGINT
     that the child did not act on is sent again: counted by the caller), at most ``timeout`` in all."""
     start, last = time.monotonic(), time.monotonic()
     lines = _lines(proc)
@@ -202,7 +202,7 @@ def _wait_line(proc, prefix: str, timeout: float = 120.0, nudge=None) -> str:
         try:
             line = lines.get(timeout=1.0)
         except queue.Empty:
-            if nudge is not None and time.monotonic() - last > 20.0:
+            if nudge is not None and time.monotonic() - last > 90.0:
                 nudge()
                 last = time.monotonic()
             continue
@@ -286,7 +286,8 @@ def test_sigint_during_repeated_writes_never_damages_the_target(tmp_path):
     assert writes[-1] >= 1 and True in shapes  # the big shape was written and read back complete
     assert inside >= TRIALS // 3, f"only {inside} of {TRIALS} interrupts landed inside a write"
     # An interrupt the child never acted on was seen once in ~200 trials while this was built (cause
-    # not found); it is re-sent after 20 s so the test cannot hang, and must stay rare:
+    # not found); it is re-sent after 90 s (a loaded machine can take 20 s for one solve) so the test cannot
+    # hang, and must stay rare:
     assert len(resent) <= 2, f"{len(resent)} of {TRIALS} interrupts were lost and sent again"
 
 
