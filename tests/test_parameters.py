@@ -99,7 +99,8 @@ def test_harmonic_and_statistical_inputs_give_the_same_solution():
     amp = np.sqrt(2 * 12.0 * d * g) / omega  # V_n² = 3E = 12 (θ = 0, E = 4)
     cfg = json.loads(json.dumps(FIG51))
     cfg["particles"]["diameter_m"] = d
-    cfg["vibration"] = {"frequency_hz": 40.0, "amplitude_n_m": amp, "gravity_m_s2": g}
+    cfg["vibration"] = {"frequency_hz": 40.0, "amplitude_n_m": amp}
+    cfg["bed"] = {**cfg["bed"], "gravity_m_s2": g}
     harmonic = Problem.model_validate(cfg)
     cfg["vibration"] = {"energy": 4, "theta_deg": 0}
     statistical = Problem.model_validate(cfg)

@@ -48,11 +48,17 @@ class Coordinate:
 
 @dataclass(frozen=True)
 class Output:
-    """A reported quantity: key, long name and scale (the unit of the dimensionless number)."""
+    """A reported quantity: key, long name, scale and symbol.
+
+    ``scale`` is the unit of the dimensionless number, written in σ, g and ρ_p (e.g. "(σg)^½"; the
+    grammar and the SI conversion are :mod:`granmodel.units`); ``symbol`` is its mathtext symbol
+    for plot axes (e.g. r"$u_t$"; the key when empty).
+    """
 
     name: str
     long_name: str
     scale: str = "1"
+    symbol: str = ""
 
 
 @dataclass(frozen=True)

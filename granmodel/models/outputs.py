@@ -12,35 +12,38 @@ import numpy as np
 from scipy.optimize import brentq
 
 from granmodel.models.base import Output
+from granmodel.units import DEGREE, ENERGY_FLUX, MASS_FLOW, MASS_PER_AREA, SIGMA, TEMPERATURE, VELOCITY
 
 MASS_FRACTION_HEIGHT = 0.99  # β: height below which 99 % of m_t lies (Fig 5.1 dots)
 TOP_VOLUME_FRACTION = 1e-6  # "top" values where the bed is a continuum no longer: ν = 1e-6 (Ch 5)
 
-SIGMA, VELOCITY, TEMPERATURE, FLUX = "σ", "(σg)^½", "σg", "ρ_p (σg)^{3/2}"
+FLUX = ENERGY_FLUX
+__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "DEGREE", "FLUX", "MASS_FLOW", "MASS_PER_AREA", "SIGMA",
+           "TEMPERATURE", "VELOCITY", "Outputs", "gauss_points", "slip_direction_deg", "summary_change"]
 COMMON_SUMMARY = (
-    Output("T_sqrt_base", "square root of the granular temperature at the floor", VELOCITY),
-    Output("T_sqrt_top", "square root of the granular temperature at the top", VELOCITY),
-    Output("T_base", "granular temperature at the floor", TEMPERATURE),
-    Output("T_top", "granular temperature at the top", TEMPERATURE),
-    Output("nu_base", "volume fraction at the floor"),
-    Output("nu_max", "largest volume fraction"),
-    Output("beta_d", "height of the densest layer", SIGMA),
-    Output("beta", f"height below which {MASS_FRACTION_HEIGHT:.0%} of the mass lies", SIGMA),
-    Output("u_t", "mean velocity along t at the floor (the slip)", VELOCITY),
-    Output("u_tau", "mean velocity along τ at the floor", VELOCITY),
-    Output("slip", "magnitude of the slip", VELOCITY),
-    Output("slip_direction_deg", "direction of the slip from t toward τ", "degree"),
-    Output("q_base", "energy flux q = Q_3ii into the bed at the floor", FLUX),
+    Output("T_sqrt_base", "square root of the granular temperature at the floor", VELOCITY, r"$T^{1/2}(0)$"),
+    Output("T_sqrt_top", "square root of the granular temperature at the top", VELOCITY, r"$T^{1/2}_{top}$"),
+    Output("T_base", "granular temperature at the floor", TEMPERATURE, r"$T(0)$"),
+    Output("T_top", "granular temperature at the top", TEMPERATURE, r"$T_{top}$"),
+    Output("nu_base", "volume fraction at the floor", symbol=r"$\nu(0)$"),
+    Output("nu_max", "largest volume fraction", symbol=r"$\nu_{max}$"),
+    Output("beta_d", "height of the densest layer", SIGMA, r"$\beta_d$"),
+    Output("beta", f"height below which {MASS_FRACTION_HEIGHT:.0%} of the mass lies", SIGMA, r"$\beta$"),
+    Output("u_t", "mean velocity along t at the floor (the slip)", VELOCITY, r"$u_t(0)$"),
+    Output("u_tau", "mean velocity along τ at the floor", VELOCITY, r"$u_\tau(0)$"),
+    Output("slip", "magnitude of the slip", VELOCITY, r"$|u(0)|$"),
+    Output("slip_direction_deg", "direction of the slip from t toward τ", DEGREE, r"$\arg u(0)$"),
+    Output("q_base", "energy flux q = Q_3ii into the bed at the floor", FLUX, r"$q(0)$"),
 )
 COMMON_PROFILES = (
-    Output("z", "height above the floor", SIGMA),
-    Output("m", "mass per unit area below z", "ρ_p σ"),
-    Output("nu", "volume fraction"),
-    Output("T", "granular temperature", TEMPERATURE),
-    Output("T_sqrt", "square root of the granular temperature", VELOCITY),
-    Output("q", "flux of tr K, q = Q_3ii", FLUX),
-    Output("u_t", "mean velocity along t", VELOCITY),
-    Output("u_tau", "mean velocity along τ", VELOCITY),
+    Output("z", "height above the floor", SIGMA, r"$z$"),
+    Output("m", "mass per unit area below z", MASS_PER_AREA, r"$m$"),
+    Output("nu", "volume fraction", symbol=r"$\nu$"),
+    Output("T", "granular temperature", TEMPERATURE, r"$T$"),
+    Output("T_sqrt", "square root of the granular temperature", VELOCITY, r"$T^{1/2}$"),
+    Output("q", "flux of tr K, q = Q_3ii", FLUX, r"$q$"),
+    Output("u_t", "mean velocity along t", VELOCITY, r"$u_t$"),
+    Output("u_tau", "mean velocity along τ", VELOCITY, r"$u_\tau$"),
 )
 
 

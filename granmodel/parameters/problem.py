@@ -49,6 +49,37 @@ def _validate_foreign(model: type, value: Any, frozen: type | None = None):
         raise hinted from None
 
 
+def areal_mass(text: str):
+    """The pint Quantity of a hold-up string that is a mass per floor area (kg/m², g/cm², …), else None."""
+    from granmodel.units import Quantity, ureg
+
+    try:
+        q = Quantity(text)
+    except Exception:  # noqa: BLE001 - not a quantity: Bed's own check explains it
+        return None
+    return q if q.dimensionality == ureg.Unit("kg/m**2").dimensionality else None
+
+
+def holdup_from_areal_mass(areal, particles) -> float:
+    """m_t = M/(ρ_p σ) (units from ``particles``, a raw mapping or Particles); ValueError naming what is missing."""
+    from granmodel.units import dimensional, mass_holdup_from_areal_mass
+
+    get = (particles.get if isinstance(particles, dict) else lambda k: getattr(particles, k, None))
+    diameter, density = (get("diameter_m") if particles is not None else None,
+                         get("density_kg_m3") if particles is not None else None)
+    missing = [name for name, v in (("particles.diameter_m", diameter), ("particles.density_kg_m3", density))
+               if v is None]
+    if missing:
+        raise ValueError(f"bed.mass_holdup = '{areal:~P}' is a mass per floor area: m_t = M/(ρ_p σ) needs "
+                         f"{' and '.join(missing)}")
+    sigma = dimensional(diameter, "m", "particles.diameter_m")
+    rho = dimensional(density, "kg/m**3", "particles.density_kg_m3")
+    if not (isinstance(sigma, (int, float)) and isinstance(rho, (int, float)) and sigma > 0 and rho > 0):
+        raise ValueError("bed.mass_holdup in kg/m² needs positive numbers particles.diameter_m and "
+                         "particles.density_kg_m3")
+    return mass_holdup_from_areal_mass(float(areal.to("kg/m**2").magnitude), float(sigma), float(rho))
+
+
 class UnknownFieldError(InputError, KeyError):
     """A dotted path that names no field of a Problem."""
 
@@ -128,6 +159,24 @@ class Problem(InputModel):
                              f"got {kind!r}")
         return _validate_foreign(registry.boundaries[kind].Parameters, value)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _dimensional_inputs(cls, data):
+        """A hold-up given as a mass per floor area becomes m_t = M/(ρ_p σ); g moved to the bed."""
+        if not isinstance(data, dict):
+            return data
+        vibration = data.get("vibration")
+        if isinstance(vibration, dict) and "gravity_m_s2" in vibration:
+            raise ValueError("vibration.gravity_m_s2 has moved to bed.gravity_m_s2 (one g for the vibration "
+                             "and for results in SI units)")
+        bed, particles = data.get("bed"), data.get("particles")
+        if isinstance(bed, dict) and isinstance(bed.get("mass_holdup"), str):
+            areal = areal_mass(bed["mass_holdup"])
+            if areal is not None:
+                data = dict(data)
+                data["bed"] = {**bed, "mass_holdup": holdup_from_areal_mass(areal, particles)}
+        return data
+
     @model_validator(mode="after")
     def _vibration_is_dimensionable(self):
         beta = self.beta()  # harmonic input needs the particle diameter
@@ -139,7 +188,14 @@ class Problem(InputModel):
 
     def beta(self) -> np.ndarray:
         """β = B/(σg), 3×3 in (t, τ, n)."""
-        return self.vibration.beta(self.particles)
+        return self.vibration.beta(self.particles, self.bed.gravity_m_s2)
+
+    def scales(self):
+        """The dimensional scales (σ, g, ρ_p) of this problem, a :class:`granmodel.units.Scales`; None
+        without ``particles.diameter_m`` (results are then dimensionless only)."""
+        from granmodel.units import Scales
+
+        return Scales.of(self)
 
     def replace(self, path: str, value: Any) -> "Problem":
         """A validated copy with the dotted field ``path`` (e.g. 'vibration.theta_deg') set.

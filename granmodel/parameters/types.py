@@ -2,6 +2,8 @@
 
 * :data:`Real`: a finite number (int, float or a NumPy real); booleans, strings, ``inf`` and ``NaN`` are
   rejected, so ``mass_holdup: true`` or ``mass_holdup: "5"`` is an error instead of m_t = 1 or 5.
+* :func:`Dimensional` (unit): a finite number in that SI unit, or a string with units ('2 mm',
+  '40 Hz', '9.81 m/s^2') converted by pint; a wrong dimension names the expected one.
 * :data:`Integer`: a whole number (an integral float such as 32.0, e.g. from a sweep, is accepted
   exactly); booleans, strings and fractions are rejected.
 * :data:`Phase`: a finite angle in degrees reduced *exactly* into (−360°, 360°) by ``math.fmod`` on the
@@ -79,6 +81,26 @@ def phase(value: Any) -> float:
 
 Real = Annotated[float, BeforeValidator(real)]
 Integer = Annotated[int, BeforeValidator(integer)]
+
+
+def _in_unit(unit: str):
+    """A Before-validator: a number in ``unit``, or a string / pint Quantity with units ('2 mm', '40 Hz')
+    converted to ``unit`` (:func:`granmodel.units.dimensional`), then the :data:`Real` check."""
+    from granmodel.units import dimensional
+
+    def check(value):
+        try:
+            return real(dimensional(value, unit))
+        except ValueError as exc:
+            raise _error("quantity", str(exc)) from None
+
+    return BeforeValidator(check, json_schema_input_type=float | str)
+
+
+def Dimensional(unit: str):  # noqa: N802 - a type factory, used as a type
+    """A finite number in ``unit`` (SI), also accepted as a string with units: Dimensional("m") takes
+    0.002 or '2 mm'.  The field states its own bounds (in ``unit``)."""
+    return Annotated[float, _in_unit(unit)]
 Phase = Annotated[float, BeforeValidator(phase)]
 StrictBool = Annotated[bool, Strict()]
 

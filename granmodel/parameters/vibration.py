@@ -10,8 +10,8 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import Discriminator, Field, Tag, field_validator
 
-from granmodel.parameters.particles import Particles
-from granmodel.parameters.types import InputModel, Integer, Phase, Real
+from granmodel.parameters.particles import STANDARD_GRAVITY, Particles
+from granmodel.parameters.types import Dimensional, InputModel, Integer, Phase, Real
 
 MAX_ENERGY = 1e6  # E = tr(β)/3: a drive a million times gravity's scale σg is beyond any model here
 
@@ -50,7 +50,7 @@ class StatisticalVibration(InputModel):
     phase_ntau_deg: Phase = Field(90.0, description=(
         "ξ_nτ, phase of n relative to τ (any finite angle, reduced exactly into (−360, 360))"))
 
-    def beta(self, particles: Particles | None = None) -> np.ndarray:
+    def beta(self, particles: Particles | None = None, gravity_m_s2: float = STANDARD_GRAVITY) -> np.ndarray:
         th, ph = self.theta_deg, self.phi_deg
         v = np.sqrt(3.0 * self.energy) * np.array([sind(th) * cosd(ph), sind(th) * sind(ph), cosd(th)])
         xnt, xnta = self.phase_nt_deg, self.phase_ntau_deg
@@ -64,20 +64,23 @@ class StatisticalVibration(InputModel):
 class HarmonicVibration(InputModel):
     """Sinusoidal floor motion ẋ_i = A_i d_i ω sin(d_i ω t + ξ_i) (4.51) mapped to B by (4.52).
 
-    d_n = 1; d_t, d_τ are integer multipliers.  Needs ``particles.diameter_m``.
+    d_n = 1; d_t, d_τ are integer multipliers.  Needs ``particles.diameter_m``; g is ``bed.gravity_m_s2``.
+    Frequencies and amplitudes are numbers in Hz and m, or quantities such as '40 Hz', '0.5 mm'.
     """
 
     kind: Literal["harmonic"] = "harmonic"
-    frequency_hz: Real = Field(gt=0.0, le=1e6, description="ω/2π, at most 1 MHz")
-    amplitude_n_m: Real = Field(0.0, ge=0.0, le=1.0, description="A_n in m, at most 1 m")
-    amplitude_t_m: Real = Field(0.0, ge=0.0, le=1.0, description="A_t in m, at most 1 m")
-    amplitude_tau_m: Real = Field(0.0, ge=0.0, le=1.0, description="A_τ in m, at most 1 m")
-    multiplier_t: Integer = Field(1, ge=1, le=1000, description="d_1")
-    multiplier_tau: Integer = Field(1, ge=1, le=1000, description="d_2")
+    frequency_hz: Dimensional("Hz") = Field(gt=0.0, le=1e6, description="ω/2π in Hz (or '40 Hz'), at most 1 MHz")
+    amplitude_n_m: Dimensional("m") = Field(0.0, ge=0.0, le=1.0, description=(
+        "A_n, normal amplitude in m (or '0.5 mm'), at most 1 m"))
+    amplitude_t_m: Dimensional("m") = Field(0.0, ge=0.0, le=1.0, description=(
+        "A_t, amplitude along t in m (or '0.8 mm'), at most 1 m"))
+    amplitude_tau_m: Dimensional("m") = Field(0.0, ge=0.0, le=1.0, description=(
+        "A_τ, amplitude along τ in m, at most 1 m"))
+    multiplier_t: Integer = Field(1, ge=1, le=1000, description="d_1: the t motion has frequency d_1 ω (4.51)")
+    multiplier_tau: Integer = Field(1, ge=1, le=1000, description="d_2: the τ motion has frequency d_2 ω (4.51)")
     phase_n_deg: Phase = Field(0.0, description="ξ_n (any finite angle, reduced exactly into (−360, 360))")
     phase_t_deg: Phase = Field(0.0, description="ξ_t (any finite angle, reduced exactly into (−360, 360))")
     phase_tau_deg: Phase = Field(0.0, description="ξ_τ (any finite angle, reduced exactly into (−360, 360))")
-    gravity_m_s2: Real = Field(9.81, gt=0.0, le=1e3, description="g in m/s², at most 1000")
 
     def dimensional_B(self) -> np.ndarray:
         """B_ij = ½ A_i A_j d_i d_j ω² cos(ξ_i − ξ_j) if d_i = d_j, else 0 (4.52), in m²/s²."""
@@ -89,10 +92,10 @@ class HarmonicVibration(InputModel):
         same = mult[:, None] == mult[None, :]
         return np.where(same, 0.5 * np.outer(vel, vel) * cosd(phase[:, None] - phase[None, :]), 0.0)
 
-    def beta(self, particles: Particles | None = None) -> np.ndarray:
+    def beta(self, particles: Particles | None = None, gravity_m_s2: float = STANDARD_GRAVITY) -> np.ndarray:
         if particles is None or particles.diameter_m is None:
             raise ValueError("harmonic vibration needs particles.diameter_m to form β = B/(σg)")
-        return self.dimensional_B() / (particles.diameter_m * self.gravity_m_s2)
+        return self.dimensional_B() / (particles.diameter_m * gravity_m_s2)
 
 
 class TensorVibration(InputModel):
@@ -133,7 +136,7 @@ class TensorVibration(InputModel):
             )
         return value
 
-    def beta(self, particles: Particles | None = None) -> np.ndarray:
+    def beta(self, particles: Particles | None = None, gravity_m_s2: float = STANDARD_GRAVITY) -> np.ndarray:
         b = np.asarray(self.beta_matrix, float)
         return 0.5 * (b + b.T)
 

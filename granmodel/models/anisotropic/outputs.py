@@ -12,6 +12,7 @@ from granmodel.models.outputs import (
     COMMON_PROFILES,
     COMMON_SUMMARY,
     FLUX,
+    MASS_FLOW,
     MASS_FRACTION_HEIGHT,
     TEMPERATURE,
     TOP_VOLUME_FRACTION,
@@ -26,30 +27,31 @@ KHAT = ("khat22", "khat33", "k12", "k13", "k23")  # K̂ components in DEVIATORIC
 FLUXES = ("q_tt", "q_tautau", "q_nn", "q_ttau", "q_tn", "q_taun")  # q_ij = Q_3ij in SYMMETRIC_PAIRS order
 
 SUMMARY = COMMON_SUMMARY + tuple(
-    Output(f"{name}_{where}", f"{long} at the {place}", TEMPERATURE)
-    for where, place in (("base", "floor"), ("top", "top"))
-    for name, long in (("T_n", "normal temperature K_nn"), ("T_t", "temperature K_tt along t"),
-                       ("T_tau", "temperature K_ττ along τ"))) + (
-    Output("u_t_base", "mean velocity along t at the floor", VELOCITY),
-    Output("u_t_top", "mean velocity along t at the top", VELOCITY),
-    Output("u_tau_base", "mean velocity along τ at the floor", VELOCITY),
-    Output("u_tau_top", "mean velocity along τ at the top", VELOCITY),
-    Output("mass_flow_t", "mass flow along t, ∫ν u_t dz", "ρ_p σ (σg)^½"),
-    Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz", "ρ_p σ (σg)^½"),
-    Output("nu_truncation", "volume fraction at the truncation ζ_top of the domain"),
+    Output(f"{name}_{where}", f"{long} at the {place}", TEMPERATURE, at.format(sub))
+    for where, place, at in (("base", "floor", "$T_{{{}}}(0)$"), ("top", "top", "$T_{{{},top}}$"))
+    for name, long, sub in (("T_n", "normal temperature K_nn", "n"), ("T_t", "temperature K_tt along t", "t"),
+                            ("T_tau", "temperature K_ττ along τ", r"\tau"))) + (
+    Output("u_t_base", "mean velocity along t at the floor", VELOCITY, r"$u_t(0)$"),
+    Output("u_t_top", "mean velocity along t at the top", VELOCITY, r"$u_{t,top}$"),
+    Output("u_tau_base", "mean velocity along τ at the floor", VELOCITY, r"$u_\tau(0)$"),
+    Output("u_tau_top", "mean velocity along τ at the top", VELOCITY, r"$u_{\tau,top}$"),
+    Output("mass_flow_t", "mass flow along t, ∫ν u_t dz", MASS_FLOW, r"$\int\nu u_t\,dz$"),
+    Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz", MASS_FLOW, r"$\int\nu u_\tau\,dz$"),
+    Output("nu_truncation", "volume fraction at the truncation ζ_top of the domain", symbol=r"$\nu(\zeta_{top})$"),
 )
 PROFILES = COMMON_PROFILES + (
-    Output("T_n", "normal temperature K_nn", TEMPERATURE),
-    Output("T_t", "temperature K_tt along t", TEMPERATURE),
-    Output("T_tau", "temperature K_ττ along τ", TEMPERATURE),
-    Output("khat11", "deviatoric second moment K̂_tt", TEMPERATURE),
-    Output("khat22", "deviatoric second moment K̂_ττ", TEMPERATURE),
-    Output("khat33", "deviatoric second moment K̂_nn", TEMPERATURE),
-    Output("k12", "second moment K_tτ", TEMPERATURE),
-    Output("k13", "second moment K_tn", TEMPERATURE),
-    Output("k23", "second moment K_τn", TEMPERATURE),
-    Output("dT_dz", "temperature gradient dT/dz", "(σg)/σ"),
-) + tuple(Output(k, f"flux q_{k[2:]} = Q_n{k[2:]} of the second moment", FLUX) for k in FLUXES)
+    Output("T_n", "normal temperature K_nn", TEMPERATURE, r"$T_n$"),
+    Output("T_t", "temperature K_tt along t", TEMPERATURE, r"$T_t$"),
+    Output("T_tau", "temperature K_ττ along τ", TEMPERATURE, r"$T_\tau$"),
+    Output("khat11", "deviatoric second moment K̂_tt", TEMPERATURE, r"$\hat K_{tt}$"),
+    Output("khat22", "deviatoric second moment K̂_ττ", TEMPERATURE, r"$\hat K_{\tau\tau}$"),
+    Output("khat33", "deviatoric second moment K̂_nn", TEMPERATURE, r"$\hat K_{nn}$"),
+    Output("k12", "second moment K_tτ", TEMPERATURE, r"$K_{t\tau}$"),
+    Output("k13", "second moment K_tn", TEMPERATURE, r"$K_{tn}$"),
+    Output("k23", "second moment K_τn", TEMPERATURE, r"$K_{\tau n}$"),
+    Output("dT_dz", "temperature gradient dT/dz", "(σg)/σ", r"$dT/dz$"),
+) + tuple(Output(k, f"flux q_{k[2:]} = Q_n{k[2:]} of the second moment", FLUX,
+                 "$q_{" + k[2:].replace("tau", r"\tau ").strip() + "}$") for k in FLUXES)
 
 
 class AnisotropicOutputs(Outputs):
