@@ -48,6 +48,7 @@ class NamedLayout:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """The block names, in order."""
         return tuple(name for name, _ in self.blocks)
 
     def __contains__(self, name: str) -> bool:
@@ -57,12 +58,14 @@ class NamedLayout:
         return "NamedLayout(" + ", ".join(f"{n}[{s}]" for n, s in self.blocks) + ")"
 
     def slice(self, name: str) -> slice:
+        """The positions of block ``name``; KeyError naming the layout for an unknown block."""
         try:
             return self._slices[name]
         except KeyError:
             raise KeyError(f"no block '{name}' in {self!r}") from None
 
     def sizeof(self, name: str) -> int:
+        """The number of entries of block ``name``."""
         s = self.slice(name)
         return s.stop - s.start
 
@@ -88,6 +91,7 @@ class NamedLayout:
         return {name: (v[..., s.start] if s.stop - s.start == 1 else v[..., s]) for name, s in self._slices.items()}
 
     def get(self, v, name: str):
+        """Block ``name`` of ``v`` (``unpack(v)[name]``)."""
         return self.unpack(v)[name]
 
     # --- writing ------------------------------------------------------------------------------

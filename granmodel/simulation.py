@@ -63,6 +63,8 @@ class Simulation:
         return ca.DM(self.parameters.replace(np.asarray(self.p).ravel(), **values))
 
     def newton(self, x0, p=None, fast: bool = True, compiled=None, max_iterations: int | None = None) -> NewtonResult:
+        """Newton from ``x0`` with this simulation's solver, on its compiled problem and parameters unless
+        ``compiled`` / ``p`` are given; ``fast`` first tries the full-step fast path, then damped Newton."""
         return self.solver.solve(self.compiled if compiled is None else compiled, x0, self.p if p is None else p,
                                  fast=fast, max_iterations=max_iterations)
 
@@ -101,6 +103,8 @@ class Simulation:
 
     # --- the pipeline --------------------------------------------------------------------------
     def solve(self, warm_start: Solution | None = None) -> Solution:
+        """Run the pipeline (module docstring) and return the :class:`~granmodel.solution.Solution`;
+        ``warm_start``, a previous solution of the same model, is the first guess."""
         t0 = time.perf_counter()
         reason = self.model.degenerate(self.setup)
         if reason:

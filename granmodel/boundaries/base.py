@@ -46,6 +46,7 @@ class Boundary(ABC):
 
     @property
     def restitution(self) -> float:
+        """The wall restitution e_w (``params.restitution``)."""
         return self.params.restitution
 
     @abstractmethod

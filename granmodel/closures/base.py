@@ -32,6 +32,7 @@ class Closure(ABC):
 
     @property
     def packing_limit(self) -> float:
+        """ν_m, the volume fraction at which the radial distribution diverges."""
         return self.radial.packing_limit
 
 

@@ -25,6 +25,7 @@ class CompiledCache:
         return len(self._store)
 
     def clear(self) -> None:
+        """Drop every stored build (the next ``get`` of each structure builds again)."""
         self._store.clear()
 
     def get(self, model_cls, problem, n_nodes: int, n_intervals: int | None = None):

@@ -58,6 +58,7 @@ class CollisionRule:
 
     @property
     def size(self) -> int:
+        """Number of nodes N."""
         return len(self.weights)
 
     def integrate(self, values: np.ndarray) -> np.ndarray:
@@ -81,6 +82,7 @@ class CollisionRule:
         return int(keep.sum()), proj
 
     def arrays(self) -> RuleArrays:
+        """The rule as :class:`RuleArrays`: monomials k_i k_j, a copy of the weights, μ and I_ilm."""
         K, W = self.directions, self.weights
         mono = np.stack([K[:, i] * K[:, j] for i, j in PAIRS], axis=1)
         I3 = self.moment(3)  # (i, l, m)

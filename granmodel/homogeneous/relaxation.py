@@ -51,6 +51,7 @@ class Relaxation:
     kappa_closed: np.ndarray
 
     def to_dict(self) -> dict:
+        """Every field as JSON-ready numbers and lists."""
         return {"e": self.e, "s": self.s.tolist(), "tau": self.tau.tolist(), "kappa": self.kappa.tolist(),
                 "tau_closed": self.tau_closed.tolist(), "kappa_closed": self.kappa_closed.tolist()}
 

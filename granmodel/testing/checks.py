@@ -42,9 +42,11 @@ class Report:
         return bool(self.results) and all(r.status == "passed" for r in self.results)
 
     def failures(self) -> list:
+        """The results that failed."""
         return [r for r in self.results if r.status == "failed"]
 
     def skipped(self) -> list:
+        """The results that were not run."""
         return [r for r in self.results if r.status == "skipped"]
 
     @property
@@ -55,6 +57,7 @@ class Report:
         return "PASSED" if self.passed else "INCOMPLETE"
 
     def to_dict(self) -> dict:
+        """The report as a JSON-ready dict: plugin, kind, passed, verdict, skipped names, results."""
         return {"plugin": self.plugin, "kind": self.kind, "passed": self.passed, "verdict": self.verdict,
                 "skipped": [r.name for r in self.skipped()], "results": [asdict(r) for r in self.results]}
 
@@ -68,6 +71,7 @@ class Report:
         return "\n".join(lines)
 
     def to_json(self) -> str:
+        """:meth:`to_dict` as indented JSON."""
         return json.dumps(self.to_dict(), indent=1)
 
 

@@ -119,6 +119,7 @@ SENSIBLE = {
 
 
 def particles():
+    """Particles from the field constraints, restitution in the sensible range (``SENSIBLE``)."""
     return model_strategy(Particles, {"restitution": SENSIBLE["restitution"]})
 
 
@@ -131,6 +132,7 @@ def beds(inclined: bool = False, mass_holdup=None):
 
 
 def vibrations():
+    """Statistical vibrations from the field constraints; energy and phases in the sensible ranges."""
     return model_strategy(StatisticalVibration, {k: SENSIBLE[k] for k in ("energy", "phase_nt_deg", "phase_ntau_deg")})
 
 
