@@ -75,6 +75,7 @@ class ProblemSetup:
 
     @classmethod
     def from_problem(cls, problem) -> "ProblemSetup":
+        """The setup of ``problem``: its boundary plugin instance, collision rule, β and tangential projector."""
         boundary = registry.boundaries[problem.boundary.kind](problem.boundary)
         rule = collision_rule(problem.boundary.kind, problem.boundary.model_dump_json(),
                               problem.solver.quadrature.model_dump_json())
@@ -83,14 +84,17 @@ class ProblemSetup:
 
     @property
     def n_nodes(self) -> int:
+        """Collision-rule nodes of the compiled problem (:func:`compiled_rule_size` of the rule's size)."""
         return compiled_rule_size(self.rule.size)
 
     @property
     def mass_holdup(self) -> float:
+        """m_t, ``problem.bed.mass_holdup``."""
         return self.problem.bed.mass_holdup
 
     @property
     def restitution(self) -> float:
+        """e, ``problem.particles.restitution``."""
         return self.problem.particles.restitution
 
     def energy_input_capacity(self) -> float:
@@ -216,6 +220,7 @@ class Model(ABC):
         return sim.mass_continuation()
 
     def flags(self, out, setup: ProblemSetup) -> list:
+        """Model-specific flags (strings) of a solution evaluated by ``out``; none by default."""
         return []
 
     def boundary_diagnostics(self, out, setup: ProblemSetup) -> dict:

@@ -97,13 +97,17 @@ class Outputs(ABC):
         """Every profile field (the keys of :meth:`profiles`) at coordinate values c."""
 
     @abstractmethod
-    def summary(self) -> dict: ...
+    def summary(self) -> dict:
+        """Every declared summary key (``model.summary_outputs``) as a float."""
 
     @abstractmethod
-    def profiles(self) -> dict: ...
+    def profiles(self) -> dict:
+        """Every declared profile field (``model.profile_outputs``) on a dense grid from the floor up."""
 
     @abstractmethod
-    def identities(self, profiles: dict) -> dict: ...
+    def identities(self, profiles: dict) -> dict:
+        """Relative residuals of the model's conservation identities, by name (``profiles`` as returned by
+        :meth:`profiles`)."""
 
     @abstractmethod
     def local_state_at(self, c: float) -> dict:
@@ -123,6 +127,7 @@ class Outputs(ABC):
 
     # --- shared ---------------------------------------------------------------------------------
     def coordinate_at_height(self, z: float) -> float:
+        """The coordinate value at height z (ValueError outside the solved bed)."""
         lo, hi = float(self.compiled.mesh[0]), float(self.coordinate_top)
         top = float(self.height(np.array([hi]))[0])
         if not 0.0 <= z <= top:
@@ -132,6 +137,7 @@ class Outputs(ABC):
         return float(brentq(lambda c: float(self.height(np.array([c]))[0]) - z, lo, hi, xtol=1e-14))
 
     def evaluate(self, name: str, z: np.ndarray) -> np.ndarray:
+        """Profile field ``name`` at heights z (shape of z); KeyError listing the fields for an unknown name."""
         c = np.array([self.coordinate_at_height(float(v)) for v in np.ravel(z)])
         fields = self.profile_fields(c)
         if name not in fields:
@@ -139,4 +145,5 @@ class Outputs(ABC):
         return np.asarray(fields[name]).reshape(np.shape(z))
 
     def local_state(self, z: float) -> dict:
+        """:meth:`local_state_at` the coordinate of height z."""
         return self.local_state_at(self.coordinate_at_height(z))

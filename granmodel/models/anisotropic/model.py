@@ -305,6 +305,8 @@ class AnisotropicFreeSurface(Model):
         return summary, {k: np.zeros_like(z) for k in keys}
 
     def flags(self, out, setup) -> list:
+        """A truncated top denser than ν = TOP_VOLUME_FRACTION, and a second moment T I + K̂ that is not
+        positive definite somewhere (``non_realisable_second_moment``)."""
         flags = []
         nu_top = out.top_volume_fraction()
         inclined = setup.problem.bed.inclination_deg != 0.0

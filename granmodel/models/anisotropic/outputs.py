@@ -117,6 +117,7 @@ class AnisotropicOutputs(Outputs):
         return out
 
     def khat_matrix(self, f: dict, i: int) -> np.ndarray:
+        """K̂ (3×3) at point ``i`` of the fields ``f`` (from :meth:`fields`)."""
         return deviator_from_pairs(*(f[n][i] for n in KHAT)).astype(float)
 
     def local_state_at(self, zeta: float) -> dict:
@@ -247,6 +248,7 @@ class AnisotropicOutputs(Outputs):
 
     # --- results -------------------------------------------------------------------------
     def summary(self) -> dict:
+        """The SUMMARY keys; "top" values where ν = TOP_VOLUME_FRACTION (:meth:`top_zeta`)."""
         z_top = self.top_zeta()
         z_peak = self.density_peak()
         z99 = -np.log(1.0 - MASS_FRACTION_HEIGHT)
@@ -278,6 +280,7 @@ class AnisotropicOutputs(Outputs):
         return out
 
     def profiles(self) -> dict:
+        """The profile fields at 8 points per mesh interval, up to the top (:meth:`top_zeta`)."""
         zs, y, lam, _ = self._dense
         keep = zs <= self.top_zeta()
         return self._profile_fields(zs[keep], y[keep], lam[keep])

@@ -111,6 +111,7 @@ class IsotropicOutputs(Outputs):
         return float(brentq(lambda s: self.density_slope(np.array([s]))[0], x[k], x[k + 1], xtol=1e-15))
 
     def summary(self) -> dict:
+        """The COMMON_SUMMARY keys; "top" values at the free surface x = 1; u is uniform (the floor slip)."""
         w, q, nu = self.fields(np.array([0.0, 1.0]))
         x_peak = self.density_peak()
         nu_max = float(self.fields(np.array([x_peak]))[2][0])
@@ -138,6 +139,7 @@ class IsotropicOutputs(Outputs):
         }
 
     def profiles(self) -> dict:
+        """The profile fields at 12 points per mesh interval up to x = PROFILE_TOP (99.99 % of the mass)."""
         return self.profile_fields(self._dense_x())
 
     def local_state_at(self, x: float) -> dict:
