@@ -14,12 +14,18 @@ from granmodel import Problem
 from granmodel.dem import INSTALL_HINT, available, build
 from granmodel.dem.analysis import Accumulator, block_statistics
 from granmodel.dem.builder import (
+    OVERLAP_TARGET,
+    PARTICLE_MASS,
+    SPEED_FACTOR,
+    STIFFNESS_MIN,
     calibrated_damping,
     contact_time,
     damping_for_restitution,
+    default_stiffness,
     discrete_restitution,
     restitution_for_damping,
 )
+from granmodel.dem.engine import find_mpiexec
 from granmodel.errors import InputError
 from granmodel.geometry.lattice import BumpLattice
 
@@ -28,6 +34,8 @@ FIG51 = ROOT / "examples" / "fig5_1.yaml"
 FAST = {"frequency": 5.0, "stiffness": 2.0e4}
 
 needs_lammps = pytest.mark.skipif(not available(), reason=f"LAMMPS (optional dem extra) not installed: {INSTALL_HINT}")
+needs_mpi = pytest.mark.skipif(not available() or find_mpiexec() is None,
+                               reason=f"LAMMPS with the mpich wheel's mpiexec not installed: {INSTALL_HINT}")
 
 
 def fig51(**changes) -> Problem:
@@ -101,6 +109,24 @@ def test_damping_gives_the_restitution(e):
     assert discrete_restitution(gc, k, m, dt) == pytest.approx(e, abs=1e-12)
     assert gc == pytest.approx(g, rel=0.02)  # the step's correction is small
     assert calibrated_damping(1.0, k, m, dt) == 0.0
+
+
+@pytest.mark.parametrize("changes,frequency", [({}, 5.0), ({"vibration.energy": 9.0}, 5.0), ({}, 3.0),
+                                               ({"vibration.theta_deg": 54.74, "vibration.phase_nt_deg": 0.0}, 8.0),
+                                               ({"vibration.energy": 0.01}, 5.0)])
+def test_default_stiffness_follows_the_floors_peak_speed(changes, frequency):
+    p = fig51(**changes)
+    s = build(p, {"frequency": frequency})
+    v_floor = math.sqrt(2.0 * np.trace(p.beta()))  # Σ_i (A_i ω)² = 2 tr β for a statistical vibration (4.52)
+    want = max(STIFFNESS_MIN, PARTICLE_MASS * (SPEED_FACTOR * v_floor / OVERLAP_TARGET) ** 2)
+    assert s.stiffness == pytest.approx(want, rel=1e-12) == default_stiffness(s.motion)
+    if p.vibration.energy > 1:
+        # an undamped head-on bump collision at SPEED_FACTOR × the floor speed overlaps OVERLAP_TARGET σ
+        assert SPEED_FACTOR * v_floor * math.sqrt(PARTICLE_MASS / s.stiffness) == pytest.approx(OVERLAP_TARGET)
+    else:
+        assert s.stiffness == STIFFNESS_MIN
+    assert build(p, {"frequency": frequency, "stiffness": 1234.0}).stiffness == 1234.0  # an explicit k_n is kept
+    assert f"hooke {s.stiffness!r}" in s.contact_commands()
 
 
 def test_time_step_is_a_whole_fraction_of_the_period_and_of_the_contact():
@@ -189,6 +215,45 @@ def test_bad_input_is_a_clear_error():
         build(fig51(), {**FAST, "averaging_periods": 7, "blocks": 5})
 
 
+def test_lammps_missing_is_a_clear_error_with_the_install_command(monkeypatch, tmp_path):
+    import sys
+
+    from granmodel.dem import LammpsUnavailableError, engine, run
+
+    monkeypatch.setattr(engine, "_MODULE", None)
+    monkeypatch.setitem(sys.modules, "lammps", None)  # 'import lammps' now fails as when it is not installed
+    with pytest.raises(LammpsUnavailableError) as err:
+        run(fig51(), FAST, out_dir=tmp_path / "run", progress=False)
+    assert INSTALL_HINT in str(err.value) and "LAMMPS" in str(err.value)
+    assert not available()
+    assert not (tmp_path / "run" / "result.json").exists()
+
+
+def test_mpi_needs_a_launcher_and_a_positive_rank_count(monkeypatch, tmp_path):
+    from granmodel.dem import LammpsUnavailableError, engine
+    from granmodel.dem import run as run_module
+    from granmodel.dem.cli import add_commands
+
+    s = build(fig51(), FAST)
+    with pytest.raises(InputError, match="ranks >= 1"):
+        run_module.run_mpi(s, tmp_path, 0)
+    ap = argparse.ArgumentParser()
+    add_commands(ap.add_subparsers(dest="command", required=True))
+    args = ap.parse_args(["dem", str(FIG51), "--out", str(tmp_path), "--frequency", "5", "--mpi", "0"])
+    with pytest.raises(InputError, match="--mpi"):
+        args.func(args)
+    monkeypatch.setattr(engine, "find_mpiexec", lambda: None)
+    monkeypatch.setattr(engine, "new_instance", lambda log=None: type("L", (), {"has_mpi_support": True,
+                                                                              "close": lambda self: None})())
+    with pytest.raises(LammpsUnavailableError, match="mpiexec") as err:
+        run_module.run_mpi(s, tmp_path, 2)
+    assert INSTALL_HINT in str(err.value)
+    monkeypatch.setattr(engine, "new_instance", lambda log=None: type("L", (), {"has_mpi_support": False,
+                                                                              "close": lambda self: None})())
+    with pytest.raises(LammpsUnavailableError, match="built with MPI"):
+        run_module.run_mpi(s, tmp_path, 2)
+
+
 def test_analysis_recovers_known_fields_with_block_errors():
     rng = np.random.default_rng(3)
     area, n = 50.0, 400
@@ -222,6 +287,8 @@ def test_cli_registers_dem_and_compare(tmp_path):
     add_commands(ap.add_subparsers(dest="command", required=True))
     args = ap.parse_args(["dem", str(FIG51), "--out", str(tmp_path / "run"), "--frequency", "5"])
     assert args.func.__name__ == "cmd_dem" and args.frequency == 5.0
+    assert args.mpi is None
+    assert ap.parse_args(["dem", str(FIG51), "--out", "x", "--mpi", "2"]).mpi == 2
     args = ap.parse_args(["compare", str(FIG51), str(tmp_path)])
     with pytest.raises(InputError, match="not complete"):
         args.func(args)
@@ -286,9 +353,10 @@ def test_an_interrupted_run_leaves_no_result_and_resumes(tmp_path, monkeypatch):
         original(self, z, v)
 
     monkeypatch.setattr(run_module.Accumulator, "add", interrupted_add)
+    (tmp_path / "result.json").write_text('{"kind": "granmodel-dem", "from": "an earlier run"}')
     with pytest.raises(KeyboardInterrupt):
         run_module.run_setup(s, tmp_path, progress=False)
-    assert not (tmp_path / "result.json").exists()
+    assert not (tmp_path / "result.json").exists()  # neither a new one nor the earlier run's
     assert (tmp_path / "checkpoint.json").exists() and (tmp_path / "in.lammps").exists()
     monkeypatch.setattr(run_module.Accumulator, "add", original)
     resumed = run_module.run_setup(s, tmp_path, progress=False)
@@ -297,3 +365,75 @@ def test_an_interrupted_run_leaves_no_result_and_resumes(tmp_path, monkeypatch):
     assert resumed["checks"]["mass_holdup_simulated"] == pytest.approx(s.mass_holdup)
     assert resumed["summary"]["mass_holdup"]["value"] == pytest.approx(s.mass_holdup)
     assert 0.0 < resumed["checks"]["max_overlap"] < 0.2
+
+
+TINY = {**FAST, "equilibration_periods": 2, "averaging_periods": 4, "blocks": 2, "samples_per_period": 2}
+
+
+@needs_mpi
+def test_mpi_run_on_two_ranks_matches_the_serial_run(tmp_path):
+    from granmodel.dem.run import run_setup
+
+    s = build(fig51(**{"bed.mass_holdup": 1.0}), TINY)
+    serial = run_setup(s, tmp_path / "serial", progress=False)
+    mpi = run_setup(s, tmp_path / "mpi", progress=False, ranks=2)
+    assert (tmp_path / "mpi" / "result.json").exists() and serial["checks"]["mpi_ranks"] == 1
+    assert mpi["checks"]["mpi_ranks"] == 2
+    assert "2 procs" in (tmp_path / "mpi" / "log.lammps").read_text()
+    # every particle is gathered from both ranks: the measured hold-up is the simulated one exactly
+    assert mpi["summary"]["mass_holdup"]["value"] == pytest.approx(s.mass_holdup, rel=1e-12)
+    assert mpi["checks"]["particles_lost"] == 0
+    # the same trajectory up to summation order: over 1.2 time units round-off grows to ~1e-11 (measured)
+    for key in ("T_sqrt_base", "beta", "nu_max", "T_n_base"):
+        assert mpi["summary"][key]["value"] == pytest.approx(serial["summary"][key]["value"], rel=1e-6)
+    assert mpi["checks"]["max_overlap"] == pytest.approx(serial["checks"]["max_overlap"], rel=1e-6)
+
+
+@needs_mpi
+def test_the_overlap_is_reduced_over_ranks_and_a_serial_checkpoint_resumes_on_two(tmp_path, monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np\n"
+        "from granmodel.dem.engine import new_instance\n"
+        "from granmodel.dem.run import _OVERLAP, _reduced_max\n"
+        "lmp = new_instance()\n"
+        "lmp.commands_string('units lj\\natom_style sphere\\nprocessors * * 1\\n"
+        "region b block 0 4 0 4 0 4\\ncreate_box 1 b\\ncreate_atoms 1 single 1 1 1\\n"
+        "create_atoms 1 single 3 3 1\\n')\n"
+        "lmp.commands_string(f'fix {_OVERLAP} all property/atom d_{_OVERLAP} ghost no\\n"
+        "variable {_OVERLAP} atom d_{_OVERLAP}\\ncompute {_OVERLAP} all reduce max v_{_OVERLAP}\\nrun 0\\n')\n"
+        "rank = lmp.extract_setting('world_rank')\n"
+        "print('max', rank, _reduced_max(lmp, 0.5 + rank), lmp.extract_setting('nlocal'), flush=True)\n"
+        "lmp.close()\n")
+    mpiexec = find_mpiexec()
+    env = {**os.environ, "PATH": os.path.dirname(mpiexec) + os.pathsep + os.environ.get("PATH", "")}
+    proc = subprocess.run([mpiexec, "-n", "2", sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    lines = sorted(line.split() for line in proc.stdout.splitlines() if line.startswith("max"))
+    assert [(r, float(v), int(n)) for _, r, v, n in lines] == [("0", 1.5, 1), ("1", 1.5, 1)]  # rank 1's value
+
+    # a serial run cut off after its first block, finished on two ranks
+    from granmodel.dem import run as run_module
+    from granmodel.dem.analysis import Accumulator as Acc
+
+    s = build(fig51(**{"bed.mass_holdup": 1.0}), TINY)
+    calls, original = {"n": 0}, Acc.add
+
+    def interrupted_add(self, z, v):
+        calls["n"] += 1
+        if calls["n"] > 5:
+            raise KeyboardInterrupt
+        original(self, z, v)
+
+    monkeypatch.setattr(run_module.Accumulator, "add", interrupted_add)
+    with pytest.raises(KeyboardInterrupt):
+        run_module.run_setup(s, tmp_path, progress=False)
+    monkeypatch.setattr(run_module.Accumulator, "add", original)
+    assert not (tmp_path / "result.json").exists()
+    resumed = run_module.run_setup(s, tmp_path, progress=False, ranks=2)
+    assert resumed["checks"]["mpi_ranks"] == 2 and resumed["checks"]["particles_lost"] == 0
+    assert "read_restart" in (tmp_path / "log.lammps").read_text()

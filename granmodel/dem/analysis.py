@@ -9,7 +9,7 @@ centres in horizontal slabs of width ``bin_width``:
 * u_i = ⟨c_i⟩, K_ij = ⟨c_i c_j⟩ − u_i u_j over the centres in the slab;  T = K_ii/3,
   T_t = K_tt, T_τ = K_ττ, T_n = K_nn;
 * the *base* values (``*_base``, ``u_t``, ``u_tau``) are those of the first slab [0, width); the
-  ``*_base_layer`` values average over the first particle diameter [0, 1) instead (the first slab
+  ``*_base_layer`` values (ν, T, T^½, T_n, T_t, u_t) average over the first particle diameter [0, 1) instead (the first slab
   holds only centres sitting in the nests between bumps, so its ν is far below the continuum's ν(0));
 * ν_max is the largest slab ν and β_d the centre of that slab; β is the height below which 99 % of
   the mass lies (linear in the cumulative slab masses); mass_flow_t = Σ ν u_t · width = the mean
@@ -136,6 +136,7 @@ class Accumulator:
                "mass_flow_tau": self.momentum[1] * per_area, "mass_holdup": total,
                "fraction_below_crowns": self.below / max(self.particles, 1),
                "nu_base_layer": nu[:layer].mean(), "T_base_layer": np.trace(K_l) / 3.0,
+               "T_n_base_layer": K_l[2, 2], "T_t_base_layer": K_l[0, 0], "u_t_base_layer": u_l[0],
                "T_sqrt_base_layer": math.sqrt(np.trace(K_l) / 3.0) if n_layer else math.nan}
         return {k: float(v) for k, v in out.items()}
 

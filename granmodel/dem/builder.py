@@ -67,7 +67,8 @@ class DEMOptions(BaseModel):
     frequency: float | None = Field(None, gt=0.0, description=(
         "ω/2π in (g/σ)^½; required for a statistical or tensor vibration (it fixes the amplitudes "
         "A_i = (2β_ii)^½/ω); a harmonic vibration brings its own"))
-    stiffness: float = Field(2.0e5, gt=0.0, description="k_n in ρ_p σ² g (overlap ~ v (m/k_n)^½)")
+    stiffness: float | None = Field(None, gt=0.0, description=(
+        "k_n in ρ_p σ² g (overlap ~ v (m/k_n)^½); default: default_stiffness(), from the floor's peak speed"))
     steps_per_contact: int = Field(50, ge=20, description="time step at most t_c / this")
     min_width: float = Field(10.0, gt=0.0, description="each periodic side at least this many σ")
     cells: tuple[int, int] | None = Field(None, description="lattice cells (n_t, n_α); default from min_width")
@@ -149,7 +150,7 @@ def base_motion(problem: Problem, options: DEMOptions) -> BaseMotion:
     vib = problem.vibration
     if vib.kind == "harmonic":
         sigma = problem.particles.diameter_m
-        g = vib.gravity_m_s2
+        g = problem.bed.gravity_m_s2
         omega = 2.0 * math.pi * vib.frequency_hz * math.sqrt(sigma / g)
         if options.frequency is not None and abs(options.frequency - omega / (2 * math.pi)) > 1e-9 * omega:
             raise InputError(f"dem.frequency = {options.frequency:g} contradicts the harmonic vibration's "
@@ -174,6 +175,27 @@ def base_motion(problem: Problem, options: DEMOptions) -> BaseMotion:
 
 
 # --- contacts --------------------------------------------------------------------------------------
+
+#: default stiffness: a head-on collision with a bump at SPEED_FACTOR times the floor's peak speed
+#: overlaps OVERLAP_TARGET σ (never softer than STIFFNESS_MIN).  Calibrated on the largest overlaps
+#: measured in Fig 5.1 runs (docs/dem.md): those were 2.5-2.9 times the floor's peak speed times
+#: (m/k_n)^½, so the default keeps the largest overlap near 0.7 % of σ.
+SPEED_FACTOR = 3.0
+OVERLAP_TARGET = 0.008
+STIFFNESS_MIN = 2.0e5
+
+
+def peak_floor_speed(motion: "BaseMotion") -> float:
+    """(Σ_i (A_i d_i ω)²)^½ = (2 tr B)^½ for equal multipliers: the floor's speed bound (4.51)."""
+    return float(np.sqrt(np.sum((motion.amplitude * motion.multiplier * motion.omega) ** 2)))
+
+
+def default_stiffness(motion: "BaseMotion") -> float:
+    """k_n with which an undamped head-on collision of a flow particle (mass m = π/6) with a rigid bump at
+    speed v = SPEED_FACTOR × the floor's peak speed overlaps δ = v (m/k_n)^½ = OVERLAP_TARGET σ."""
+    v = SPEED_FACTOR * peak_floor_speed(motion)
+    return max(STIFFNESS_MIN, PARTICLE_MASS * (v / OVERLAP_TARGET) ** 2)
+
 
 def damping_for_restitution(e: float, stiffness: float, m_eff: float) -> float:
     """γ (per unit m_eff) of the linear spring–dashpot giving restitution e: 2ω_0|ln e|/(π² + ln² e)^½."""
@@ -433,7 +455,7 @@ def build(problem: Problem, options: DEMOptions | dict | None = None) -> DEMSetu
     particles = _initial_positions(n, Lx, Ly, xy, z0, options.seed)
 
     e, e_w = problem.particles.restitution, problem.boundary.restitution
-    k = options.stiffness
+    k = options.stiffness if options.stiffness is not None else default_stiffness(motion)
     m_pp, m_pw = 0.5 * PARTICLE_MASS, PARTICLE_MASS
     tc = min(contact_time(e, k, m_pp), contact_time(e_w, k, m_pw))
     steps = math.ceil(motion.period / (tc / options.steps_per_contact))

@@ -36,15 +36,15 @@ def cmd_dem(args) -> int:
     from granmodel.dem.builder import build
     from granmodel.dem.run import run_setup
 
-    if getattr(args, "mpi", None):
-        raise InputError("--mpi is not implemented yet: the run is serial (the input runs unchanged under "
-                         "'mpirun -np N lmp -in DIR/in.lammps' for the simulation alone)")
+    ranks = getattr(args, "mpi", None)
+    if ranks is not None and ranks < 1:
+        raise InputError(f"--mpi takes a number of MPI ranks >= 1, got {ranks}")
     problem, dem = load_config(args.config)
     for key in ("frequency", "stiffness"):
         if getattr(args, key, None) is not None:
             dem[key] = getattr(args, key)
     setup = build(problem, dem)
-    result = run_setup(setup, args.out, progress=not args.quiet, resume=not args.fresh)
+    result = run_setup(setup, args.out, progress=not args.quiet, resume=not args.fresh, ranks=ranks or 1)
     if not args.quiet:
         for key in COMPARE_KEYS:
             s = result["summary"].get(key)
@@ -52,9 +52,24 @@ def cmd_dem(args) -> int:
                 print(f"  {key:13s} {s['value']:.6g} ± {s['error']:.2g}")
         c = result["checks"]
         print(f"  m_t simulated {c['mass_holdup_simulated']:.4f} (asked {c['mass_holdup_requested']:g}); "
-              f"largest overlap {c['max_overlap']:.3g} σ; particles lost {c['particles_lost']}")
+              f"largest overlap {c['max_overlap']:.3g} σ; particles lost {c['particles_lost']}; "
+              f"MPI ranks {c.get('mpi_ranks', 1)}")
         print(f"  wrote {Path(args.out) / 'result.json'}")
     return 0
+
+
+def _mass_flows(prof: dict, summary: dict) -> dict:
+    """mass_flow_t/τ = ∫ν u dz (as the anisotropic model defines them, models/anisotropic/outputs.py) for a
+    model that reports velocity profiles but not the flows (the isotropic model's plug flow: m_t u_t)."""
+    import numpy as np
+
+    out = {}
+    for comp in ("t", "tau"):
+        key, u = f"mass_flow_{comp}", prof.get(f"u_{comp}")
+        if key not in summary and u is not None and "nu" in prof:
+            f, z = np.asarray(prof["nu"]) * np.asarray(u), np.asarray(prof["z"])
+            out[key] = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(z)))  # trapezoid rule on the solution mesh
+    return out
 
 
 def compare(problem: Problem, result: dict) -> dict:
@@ -70,9 +85,9 @@ def compare(problem: Problem, result: dict) -> dict:
             continue
         prof = {k: [float(x) for x in v] for k, v in sol.profiles.items()
                 if k in ("z", "nu", "T", "T_n", "T_t", "T_tau", "u_t", "u_tau")}
-        theories[closure] = {"converged": bool(sol.converged), "summary": {k: float(v) for k, v in sol.summary.items()
-                                                                           if isinstance(v, (int, float))},
-                             "profiles": prof}
+        summ = {k: float(v) for k, v in sol.summary.items() if isinstance(v, (int, float))}
+        summ.update(_mass_flows(prof, summ))
+        theories[closure] = {"converged": bool(sol.converged), "summary": summ, "profiles": prof}
     rows = []
     for key in COMPARE_KEYS:
         d = result["summary"].get(key)
@@ -157,7 +172,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--frequency", type=float, help="dem.frequency: ω/2π in (g/σ)^½")
     p.add_argument("--stiffness", type=float, help="dem.stiffness: k_n in ρ_p σ² g")
     p.add_argument("--fresh", action="store_true", help="ignore a checkpoint in --out and start again")
-    p.add_argument("--mpi", type=int, help="run on N MPI ranks (not implemented yet)")
+    p.add_argument("--mpi", type=int, metavar="N", help="run on N MPI ranks (the mpich wheel's mpiexec; default serial)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_dem)
     p = subparsers.add_parser("compare", help="theory against a finished DEM run: table, JSON and PNG")
