@@ -27,9 +27,9 @@ from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation, solve
 from granmodel.solution import Solution
 from granmodel.solvers.newton import NewtonSolver
-from granmodel.studies.sweep import maximise, sweep
+from granmodel.studies.sweep import grid_sweep, maximise, sweep
+from granmodel.version import __version__
 
-__version__ = "0.1.0"
 __all__ = ["CompiledCache", "GranmodelError", "InputError", "Model", "ModelMismatchError", "NewtonSolver",
            "NoSteadyStateError", "NotConvergedError", "OutputError", "Problem", "Simulation", "Solution",
-           "UnknownPluginError", "maximise", "registry", "solve", "sweep", "__version__"]
+           "UnknownPluginError", "grid_sweep", "maximise", "registry", "solve", "sweep", "__version__"]

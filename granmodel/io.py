@@ -26,6 +26,38 @@ from granmodel.errors import OutputError
 NON_FINITE_NOTE = "non-finite numbers (NaN, ±inf) are written as null"
 
 
+#: The format tag of every JSON file granmodel writes (``"format"``); bumped when a shape changes.
+FORMAT = "granmodel-result/1"
+
+
+def envelope(kind: str, payload: dict) -> dict:
+    """The one shape of granmodel's JSON outputs: ``format``, ``kind`` (solution, sweep, grid, relaxation,
+    shear, validation, …) and the granmodel version that wrote it, then the payload."""
+    from granmodel.version import __version__
+
+    return {"format": FORMAT, "kind": kind, "granmodel_version": __version__, **payload}
+
+
+def read_result(path, kind: str | None = None) -> dict:
+    """A JSON file written by granmodel (:func:`envelope`), checked for its format and, if given, kind;
+    :class:`~granmodel.errors.InputError` naming the file otherwise."""
+    from granmodel.errors import InputError
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a granmodel JSON result ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        found = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise InputError(f"{path}: not a granmodel result of format {FORMAT} (format: {found!r})")
+    if kind is not None and data.get("kind") != kind:
+        raise InputError(f"{path}: a granmodel '{data.get('kind')}' result, expected '{kind}'")
+    return data
+
+
 # --- strict JSON values ---------------------------------------------------------------------------
 def strict(obj, where: str = ""):
     """``obj`` as plain JSON values (numpy scalars and arrays converted, tuples as lists) with every

@@ -12,7 +12,15 @@ from functools import cached_property
 
 import numpy as np
 
-from granmodel.io import atomic_write_json, collapse, strict
+from granmodel.io import (
+    atomic_write_bytes,
+    atomic_write_json,
+    atomic_write_text,
+    collapse,
+    envelope,
+    read_result,
+    strict,
+)
 
 #: Statuses of a :class:`Solution` (``solution.status``), the same strings in JSON and sweep tables.
 STATUSES = ("converged", "flagged", "not_converged", "compact")
@@ -166,31 +174,229 @@ class Solution:
         """The model's fields at its own coordinate values (used by models to warm-start from this)."""
         return self._evaluator().warm_start_fields(np.asarray(coordinate, float))
 
+    # --- declared outputs and physical units -------------------------------------------------------
+    def output(self, key: str):
+        """The declared :class:`~granmodel.models.base.Output` (long name, scale, symbol) of a summary or
+        profile key; KeyError naming the declared keys otherwise."""
+        for out in tuple(self.summary_outputs) + tuple(self.profile_outputs):
+            if out.name == key:
+                return out
+        declared = [o.name for o in tuple(self.summary_outputs) + tuple(self.profile_outputs)]
+        raise KeyError(f"'{key}' is not a declared output of the {self.model} model; declared: {', '.join(declared)}")
+
+    @property
+    def scales(self):
+        """The problem's dimensional scales (:class:`granmodel.units.Scales`), None without a particle size."""
+        return self.problem.scales()
+
+    def quantity(self, key: str, where: str = "auto"):
+        """A summary value or profile (``where`` = "summary" / "profile"; "auto": the summary first) as a
+        pint Quantity in SI units (heights m, velocities m/s, temperatures m²/s², mass flows kg/(m·s), …).
+        :class:`~granmodel.units.UnitsUnavailable` (an InputError) when the problem lacks the particle
+        diameter, or the density for a ρ_p scale."""
+        from granmodel.units import UnitsUnavailable
+
+        scales = self.scales
+        if scales is None:
+            raise UnitsUnavailable(f"'{key}' in SI units needs the particle size: set particles.diameter_m "
+                                   "(and particles.density_kg_m3 for masses, flows and pressures)")
+        in_summary = key in self.summary and where in ("auto", "summary")
+        value = self.summary[key] if in_summary else np.asarray(self.profiles[key])
+        declared = {o.name: o for o in (self.summary_outputs if in_summary else self.profile_outputs)}
+        if key not in declared:
+            raise KeyError(f"'{key}' has no declared scale in the {self.model} model")
+        return scales.to_si(value, declared[key].scale)
+
+    def summary_si(self) -> dict:
+        """Every summary key that can be made dimensional, as a pint Quantity (an empty dict without a
+        particle size; ρ_p scales only with a density)."""
+        scales = self.scales
+        if scales is None:
+            return {}
+        return {o.name: scales.to_si(self.summary[o.name], o.scale) for o in self.summary_outputs
+                if o.name in self.summary and isinstance(self.summary[o.name], (int, float))
+                and not isinstance(self.summary[o.name], bool) and scales.available(o.scale)}
+
+    def plot(self, path=None, si: bool | None = None, **kwargs):
+        """A figure of the profiles (:func:`granmodel.plotting.plot_solution`); written to ``path`` if given."""
+        from granmodel.plotting import plot_solution
+
+        return plot_solution(self, path=path, si=si, **kwargs)
+
     def to_dict(self) -> dict:
-        """Strict JSON values: non-finite numbers (an unconverged state, an unavailable error estimate)
+        """What :meth:`to_json` writes (granmodel's one JSON shape, :func:`granmodel.io.envelope`, kind
+        "solution"): model, status, summary, profiles, the problem, the solver report with identities,
+        flags, the declared scale of every key and, with a particle size, the summary in SI units.
+        Strict JSON values: non-finite numbers (an unconverged state, an unavailable error estimate)
         become None, and a 'non_finite' flag says where and why.  ``status`` and the flags explaining
         it (:attr:`limit_notes`, beyond the model's own) are included."""
         solver = asdict(self.solver)
         solver["identities"] = {k: float(v) for k, v in self.identities.items()}
-        data = {
+        data = envelope("solution", {
             "model": self.model,
             "status": self.status,
             "summary": self.summary,
             "profiles": {k: np.asarray(v).tolist() for k, v in self.profiles.items()},
             "problem": self.problem.model_dump(mode="json", by_alias=True),
             "solver": solver,
-        }
+        })
         data, paths = strict(data)
         flags = list(self.flags) + [n for n in self.limit_notes if n not in self.flags]
         if paths:
             why = ("the solve did not converge" if not self.converged else
                    "the half-mesh solve of the error estimate did not converge" if paths == ["solver.error_estimate"]
                    else "values without a finite limit")
-            flags.append(f"non_finite: {', '.join(collapse(paths))} written as null ({why})")
+            flags.append(f"{NON_FINITE_FLAG} {', '.join(collapse(paths))} written as null ({why})")
         data["flags"] = flags
+        data["non_finite"] = collapse(paths)
+        data["scales"] = {"summary": {o.name: o.scale for o in self.summary_outputs},
+                          "profiles": {o.name: o.scale for o in self.profile_outputs}}
+        si = {}
+        for key, q in self.summary_si().items():
+            if np.isfinite(q.magnitude):
+                si[key] = {"value": float(q.magnitude), "unit": f"{q.units:~P}"}
+        data["summary_si"] = si
         return data
 
     def to_json(self, path) -> None:
         """Write :meth:`to_dict` as strict JSON, atomically (an existing file is replaced only by a
-        complete one; :class:`~granmodel.errors.OutputError` if it cannot be written)."""
+        complete one; :class:`~granmodel.errors.OutputError` if it cannot be written).
+        :meth:`from_json` reads it back."""
         atomic_write_json(path, self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Solution":
+        """A :class:`Solution` from :meth:`to_dict`'s data: summary, profiles, problem (re-validated),
+        solver report, flags and the declared outputs of its model (when that model is installed).
+        It holds no discrete state: :meth:`evaluate` and :meth:`local_state` need a re-solve
+        (``granmodel.solve(loaded.problem)``) and say so."""
+        from granmodel import registry
+        from granmodel.parameters.problem import Problem
+
+        problem = Problem.model_validate(data["problem"])
+        non_finite = set(data.get("non_finite", []))
+        summary = {k: (float("nan") if v is None else v) for k, v in data["summary"].items()}
+        profiles = {k: np.asarray(v, dtype=float) for k, v in data.get("profiles", {}).items()}
+        solver = dict(data["solver"])
+        identities = {k: (float("nan") if v is None else float(v)) for k, v in solver.pop("identities", {}).items()}
+        for key in ("residual", "error_estimate"):
+            if solver.get(key) is None and f"solver.{key}" in non_finite:
+                solver[key] = float("nan")
+        report = SolverReport(**solver)
+        flags = [f for f in data.get("flags", []) if not f.startswith(NON_FINITE_FLAG)]
+        declared = ((), ())
+        if data["model"] in registry.models:
+            model_class = registry.models[data["model"]]
+            declared = (model_class.summary_outputs, model_class.profile_outputs)
+        return cls(problem, data["model"], summary, report, flags, outputs=None, discrete=None, profiles=profiles,
+                   identities=identities, outputs_declared=declared)
+
+    @classmethod
+    def from_json(cls, path) -> "Solution":
+        """Read a solution written by :meth:`to_json` (or ``granmodel solve --json``)."""
+        return cls.from_dict(read_result(path, "solution"))
+
+    # --- labelled data ------------------------------------------------------------------------------
+    def to_xarray(self, units: str = "dimensionless"):
+        """The profiles as an :class:`xarray.Dataset` on the height coordinate ``z`` and the summary as
+        scalar variables named ``summary_<key>``; each variable's attrs hold ``long_name``, ``units``,
+        ``symbol`` and the dimensionless ``scale``; the Dataset's attrs the model, status, problem
+        (JSON), flags (JSON), solver report (JSON) and granmodel version.
+
+        ``units="si"`` converts every variable whose scale the problem can make dimensional (a
+        particle size; ρ_p scales need the density) to SI units (heights m, velocities m/s,
+        temperatures m²/s², …); the others keep their dimensionless values and say so in ``units``.
+        """
+        import json
+
+        import xarray as xr
+
+        if units not in ("dimensionless", "si"):
+            raise ValueError(f"units must be 'dimensionless' or 'si', got {units!r}")
+        scales = self.scales if units == "si" else None
+        if units == "si" and scales is None:
+            from granmodel.units import UnitsUnavailable
+
+            raise UnitsUnavailable("to_xarray(units='si') needs the particle size: set particles.diameter_m")
+        declared = {"profiles": {o.name: o for o in self.profile_outputs},
+                    "summary": {o.name: o for o in self.summary_outputs}}
+
+        def variable(value, key, where, dims):
+            out = declared[where].get(key)
+            attrs = {"long_name": out.long_name if out else key, "symbol": out.symbol if out else "",
+                     "scale": out.scale if out else "1"}
+            value = np.asarray(value, dtype=float)
+            if out is not None and scales is not None and scales.available(out.scale) and out.scale != "1":
+                q = scales.to_si(value, out.scale)
+                value, attrs["units"] = np.asarray(q.magnitude, float), f"{q.units:~P}"
+            else:
+                attrs["units"] = "1" if (out is None or out.scale == "1") else out.scale
+            return xr.Variable(dims, value, attrs)
+
+        profiles = self.profiles
+        coords = {}
+        if "z" in profiles:
+            coords["z"] = variable(profiles["z"], "z", "profiles", ("z",))
+        data_vars = {k: variable(v, k, "profiles", ("z",)) for k, v in profiles.items() if k != "z"}
+        for key, value in self.summary.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                data_vars[f"summary_{key}"] = variable(value, key, "summary", ())
+        strict_problem = self.problem.model_dump(mode="json", by_alias=True)
+        solver, _ = strict(asdict(self.solver))
+        attrs = {"granmodel_kind": "solution", "model": self.model, "status": self.status,
+                 "converged": int(self.converged), "units_system": units,
+                 "problem": json.dumps(strict_problem), "solver": json.dumps(solver),
+                 "flags": json.dumps(list(self.flags) + [n for n in self.limit_notes if n not in self.flags]),
+                 "summary_text": json.dumps({k: v for k, v in self.summary.items() if isinstance(v, str)}),
+                 "granmodel_version": envelope("solution", {})["granmodel_version"]}
+        return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+    def to_netcdf(self, path) -> None:
+        """Write :meth:`to_xarray` (dimensionless) as NetCDF 3 (through scipy), atomically;
+        :meth:`from_netcdf` reads it back."""
+        atomic_write_bytes(path, bytes(self.to_xarray().to_netcdf(engine="scipy")))
+
+    @classmethod
+    def from_netcdf(cls, path) -> "Solution":
+        """A :class:`Solution` from a file of :meth:`to_netcdf` (summary, profiles, problem, report, flags)."""
+        import json
+
+        import xarray as xr
+
+        from granmodel.errors import InputError
+
+        with xr.open_dataset(path, engine="scipy") as ds:
+            ds.load()
+            attrs = dict(ds.attrs)
+            if attrs.get("granmodel_kind") != "solution" or attrs.get("units_system") != "dimensionless":
+                raise InputError(f"{path}: not a dimensionless granmodel solution written by Solution.to_netcdf")
+            profiles = {"z": np.asarray(ds["z"].values, float)} if "z" in ds.coords else {}
+            profiles.update({k: np.asarray(ds[k].values, float) for k in ds.data_vars if not k.startswith("summary_")})
+            summary = {k[len("summary_"):]: float(ds[k].values) for k in ds.data_vars if k.startswith("summary_")}
+        summary.update(json.loads(attrs["summary_text"]))
+        solver = json.loads(attrs["solver"])
+        non_finite = [f"solver.{k}" for k in ("residual", "error_estimate") if solver.get(k) is None]
+        data = {"model": attrs["model"], "summary": {**summary, "converged": bool(attrs["converged"])},
+                "profiles": profiles, "problem": json.loads(attrs["problem"]), "solver": solver,
+                "flags": json.loads(attrs["flags"]), "non_finite": non_finite}
+        return cls.from_dict(data)
+
+    def to_dataframe(self, units: str = "dimensionless"):
+        """The profiles as a :class:`pandas.DataFrame` indexed by ``z`` (units as in :meth:`to_xarray`;
+        ``df.attrs['units']`` maps each column to its unit)."""
+        ds = self.to_xarray(units)
+        profile_vars = [k for k in ds.data_vars if not k.startswith("summary_")]
+        frame = ds[profile_vars].to_dataframe()
+        frame.attrs["units"] = {k: ds[k].attrs["units"] for k in ["z", *profile_vars] if k in ds.variables}
+        return frame
+
+    def to_csv(self, path, units: str = "dimensionless") -> None:
+        """The profiles as CSV (a header line '# granmodel …' with the units of every column, then
+        ``z`` and one column per profile key), atomically; ``pandas.read_csv(path, comment='#')`` reads it."""
+        frame = self.to_dataframe(units)
+        note = ", ".join(f"{k} [{u}]" for k, u in frame.attrs["units"].items())
+        text = f"# granmodel {self.model} solution ({self.status}); units: {note}\n" + frame.to_csv()
+        atomic_write_text(path, text)
+
+
+NON_FINITE_FLAG = "non_finite:"

@@ -6,6 +6,8 @@ raises becomes a failed point carrying the reason (:meth:`Solution.failed`) and 
 """
 from __future__ import annotations
 
+import itertools
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -15,10 +17,13 @@ from tqdm.auto import tqdm
 
 from granmodel import registry
 from granmodel.errors import GranmodelError, InputError
+from granmodel.io import atomic_write_json, atomic_write_text, envelope, read_result, strict
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
 from granmodel.solution import Solution
 from granmodel.solvers.newton import NewtonSolver
+
+log = logging.getLogger(__name__)
 
 #: Exceptions of one point's solve that make it a failed point instead of ending the sweep.
 POINT_ERRORS = (GranmodelError, ValueError, RuntimeError, ArithmeticError)
@@ -78,25 +83,170 @@ class SweepResult:
         return out
 
     def to_dict(self) -> dict:
-        """What ``granmodel sweep --json`` writes: the swept problem, the table, and per point its
-        status, flags and solver message; ``failures``, ``flagged``, ``interrupted``, ``complete``."""
+        """What ``granmodel sweep --json`` writes (granmodel's one JSON shape, kind "sweep"): the swept
+        field, values and problem, the table, and per point its value, status, summary, flags and
+        solver report; ``failures``, ``flagged``, ``interrupted``, ``complete``.  :meth:`from_json`
+        reads it back and :meth:`rerun` repeats it."""
         table = self.table()
-        return {
+        data = envelope("sweep", {
             "field": self.path,
             "values": list(self.values),
             "problem": None if self.problem is None else self.problem.model_dump(mode="json", by_alias=True),
             "table": {k: v.tolist() for k, v in table.items()},
-            "points": [{"value": v, "status": s.status, "model": s.model,
-                        "flags": list(s.flags) + [n for n in s.limit_notes if n not in s.flags],
-                        "message": s.solver.message, "mesh_intervals": s.solver.mesh_intervals,
-                        "error_estimate": s.solver.error_estimate}
-                       for v, s in zip(self.values, self.solutions)],
+            "points": [_point_record(v, s) for v, s in zip(self.values, self.solutions)],
             "failures": self.failures,
             "flagged": self.flagged,
             "interrupted": self.interrupted,
             "complete": self.complete,
             "stopped": self.stopped,
-        }
+        })
+        return data
+
+    def to_json(self, path) -> None:
+        """Write :meth:`to_dict` as strict JSON, atomically."""
+        atomic_write_json(path, self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SweepResult":
+        """A SweepResult from :meth:`to_dict`'s data; its points are loaded :class:`Solution` records
+        (summary, status, flags, solver report; no profiles)."""
+        problem = None if data.get("problem") is None else Problem.model_validate(data["problem"])
+        result = cls(data["field"], list(data["values"]), problem=problem, interrupted=bool(data["interrupted"]),
+                     stopped=data.get("stopped", ""))
+        result.solutions = [_point_solution(problem, data["field"], rec) for rec in data["points"]]
+        return result
+
+    @classmethod
+    def from_json(cls, path) -> "SweepResult":
+        """Read a sweep written by :meth:`to_json` (or ``granmodel sweep --json``)."""
+        return cls.from_dict(read_result(path, "sweep"))
+
+    def rerun(self, progress: bool = False) -> "SweepResult":
+        """The same sweep solved again (its recorded problem, field and values)."""
+        if self.problem is None:
+            raise InputError("this sweep did not record its problem; it cannot be re-run")
+        return sweep(self.problem, self.path, self.values, progress=progress)
+
+    def to_dataframe(self, units: str = "dimensionless"):
+        """The table as a :class:`pandas.DataFrame` indexed by the swept field: numeric summary keys,
+        ``converged`` (bool), ``status``, ``flags`` (joined with '; '); ``units="si"`` converts every key
+        the points' problems can make dimensional (per point: the swept field may be the particle size).
+        ``df.attrs['units']`` maps columns to units."""
+        import pandas as pd
+
+        table = self.table()
+        columns, units_of = {}, {}
+        for key, values in table.items():
+            if key in (self.path, "converged", "status"):
+                continue
+            out = _declared(self.solutions, key)
+            columns[key], units_of[key] = _convert_column(values, out, self.solutions, units)
+        frame = pd.DataFrame(columns, index=pd.Index(table[self.path], name=self.path))
+        frame["converged"] = table["converged"].astype(bool)
+        frame["status"] = list(table["status"])
+        frame["flags"] = ["; ".join(list(s.flags) + [n for n in s.limit_notes if n not in s.flags])
+                          for s in self.solutions]
+        frame.attrs["units"] = units_of
+        return frame
+
+    def to_xarray(self, units: str = "dimensionless"):
+        """The table as an :class:`xarray.Dataset` on the swept field (one variable per summary key with
+        ``long_name``, ``units``, ``symbol``, ``scale``; ``converged``, ``status``); the problem in attrs."""
+        import json
+
+        import xarray as xr
+
+        frame = self.to_dataframe(units)
+        ds = xr.Dataset.from_dataframe(frame.drop(columns=["flags"]))
+        ds["status"] = ds["status"].astype(str)
+        for key in ds.data_vars:
+            out = _declared(self.solutions, key)
+            if out is not None:
+                ds[key].attrs.update(long_name=out.long_name, symbol=out.symbol, scale=out.scale,
+                                     units=frame.attrs["units"].get(key, out.scale))
+        ds.attrs.update(granmodel_kind="sweep", field=self.path, units_system=units,
+                        problem=json.dumps(None if self.problem is None else
+                                           self.problem.model_dump(mode="json", by_alias=True)),
+                        granmodel_version=envelope("sweep", {})["granmodel_version"])
+        return ds
+
+    def to_csv(self, path, units: str = "dimensionless") -> None:
+        """:meth:`to_dataframe` as CSV with a '# granmodel …' header line (the problem as JSON and the
+        units), atomically; ``pandas.read_csv(path, comment='#', index_col=0)`` reads it."""
+        import json
+
+        frame = self.to_dataframe(units)
+        problem = None if self.problem is None else self.problem.model_dump(mode="json", by_alias=True)
+        head = (f"# granmodel sweep of {self.path}; units: {json.dumps(frame.attrs['units'], ensure_ascii=False)}\n"
+                f"# problem: {json.dumps(problem, ensure_ascii=False)}\n")
+        atomic_write_text(path, head + frame.to_csv())
+
+    def plot(self, keys=None, path=None, si: bool | None = None):
+        """One panel per summary key against the swept field (:func:`granmodel.plotting.plot_sweep_result`)."""
+        from granmodel.plotting import plot_sweep_result
+
+        return plot_sweep_result(self, keys=keys, path=path, si=si)
+
+
+def _point_record(value, sol: Solution) -> dict:
+    """One point of a sweep or grid in JSON: value(s), status, model, summary, flags, solver report."""
+    from dataclasses import asdict
+
+    record, _ = strict({"value": value, "status": sol.status, "model": sol.model, "summary": sol.summary,
+                        "solver": asdict(sol.solver)})
+    record["flags"] = list(sol.flags) + [n for n in sol.limit_notes if n not in sol.flags]
+    return record
+
+
+def _point_solution(problem: Problem | None, path, record: dict) -> Solution:
+    """A loaded point of :func:`_point_record` (its problem rebuilt from the base and the value)."""
+    from granmodel.solution import SolverReport
+
+    target = problem
+    if problem is not None:
+        values = record["value"] if isinstance(path, (list, tuple)) else [record["value"]]
+        paths = path if isinstance(path, (list, tuple)) else [path]
+        for one, value in zip(paths, values):
+            target = target.replace(one, value)
+    summary = {k: (float("nan") if v is None else v) for k, v in record["summary"].items()}
+    solver = {k: v for k, v in record["solver"].items()}
+    for key in ("residual",):
+        if solver.get(key) is None:
+            solver[key] = float("nan")
+    declared = ((), ())
+    if record["model"] in registry.models:
+        cls = registry.models[record["model"]]
+        declared = (cls.summary_outputs, cls.profile_outputs)
+    return Solution(target, record["model"], summary, SolverReport(**solver), list(record["flags"]),
+                    profiles={}, identities={}, outputs_declared=declared)
+
+
+def _declared(solutions, key):
+    for sol in solutions:
+        for out in sol.summary_outputs:
+            if out.name == key:
+                return out
+    return None
+
+
+def _convert_column(values, out, solutions, units: str):
+    """A table column in ``units`` ('dimensionless' or 'si', per point's own scales) and its unit."""
+    if units not in ("dimensionless", "si"):
+        raise ValueError(f"units must be 'dimensionless' or 'si', got {units!r}")
+    values = np.asarray(values, dtype=float)
+    if out is None:
+        return values, "1"
+    if units == "dimensionless" or out.scale == "1":
+        return values, out.scale
+    converted, unit = [], None
+    for value, sol in zip(values, solutions):
+        scales = sol.problem.scales() if sol.problem is not None else None
+        if scales is None or not scales.available(out.scale):
+            return values, out.scale  # not convertible for every point: kept dimensionless, and labelled so
+        q = scales.to_si(value, out.scale)
+        converted.append(float(q.magnitude))
+        unit = f"{q.units:~P}"
+    return np.asarray(converted), unit
 
 
 def _start_discretisation(problem: Problem, previous: Solution | None) -> Problem:
@@ -208,6 +358,211 @@ def sweep(problem: Problem, path: str, values, progress: bool = True, solver: Ne
     except KeyboardInterrupt:
         result.interrupted = True
         result.stopped = f"interrupted after {len(result.solutions)} of {len(values)} points"
+    return result
+
+
+@dataclass
+class GridResult:
+    """Solutions of a grid sweep: the product of the values of two or more fields.
+
+    ``axes`` maps each swept path to its values (in the order given); ``solutions`` holds one
+    :class:`Solution` per grid point in C order (the last path varying fastest), fewer when the run was
+    ``interrupted``; :meth:`array` gives a summary key as an N-D array (NaN where a point failed or
+    was not reached).
+    """
+
+    axes: dict
+    solutions: list = field(default_factory=list)
+    problem: Problem | None = None
+    interrupted: bool = False
+    stopped: str = ""
+
+    @property
+    def paths(self) -> list:
+        return list(self.axes)
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(len(v) for v in self.axes.values())
+
+    @property
+    def points(self) -> list:
+        """The value tuples of the grid in C order (all of them, solved or not)."""
+        return list(itertools.product(*self.axes.values()))
+
+    @property
+    def complete(self) -> bool:
+        return len(self.solutions) == int(np.prod(self.shape))
+
+    @property
+    def statuses(self) -> list:
+        return [s.status for s in self.solutions]
+
+    @property
+    def failures(self) -> list:
+        """Value tuples of the points that did not converge."""
+        return [p for p, s in zip(self.points, self.solutions) if not s.converged]
+
+    @property
+    def flagged(self) -> list:
+        return [p for p, s in zip(self.points, self.solutions) if s.status == "flagged"]
+
+    def output(self, key: str):
+        """The declared Output of summary ``key`` (None if no point declares it)."""
+        return _declared(self.solutions, key)
+
+    def array(self, key: str, units: str = "dimensionless") -> np.ndarray:
+        """Summary ``key`` on the grid (shape :attr:`shape`; NaN where a point failed or was not reached)."""
+        flat = np.full(int(np.prod(self.shape)), np.nan)
+        values = [s.summary.get(key, np.nan) for s in self.solutions]
+        values = [v if isinstance(v, (int, float)) and not isinstance(v, bool) else np.nan for v in values]
+        if units != "dimensionless":
+            values, _ = _convert_column(values, self.output(key), self.solutions, units)
+        flat[:len(values)] = values
+        return flat.reshape(self.shape)
+
+    def status_array(self) -> np.ndarray:
+        """Status strings on the grid ('not_run' where the run stopped first)."""
+        flat = np.array(self.statuses + ["not_run"] * (int(np.prod(self.shape)) - len(self.solutions)), dtype=object)
+        return flat.reshape(self.shape)
+
+    def _keys(self) -> list:
+        keys = []
+        for sol in self.solutions:
+            keys += [k for k, v in sol.summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
+                     and k not in keys]
+        return keys
+
+    def to_xarray(self, units: str = "dimensionless"):
+        """An N-D :class:`xarray.Dataset` with one dimension per swept path and one variable per summary
+        key (attrs ``long_name``, ``units``, ``symbol``, ``scale``), plus ``status`` and ``converged``."""
+        import json
+
+        import xarray as xr
+
+        data_vars = {}
+        for key in self._keys():
+            out = self.output(key)
+            _, unit = _convert_column([np.nan] * len(self.solutions), out, self.solutions, units) \
+                if out is not None else (None, "1")
+            attrs = {"units": unit}
+            if out is not None:
+                attrs.update(long_name=out.long_name, symbol=out.symbol, scale=out.scale)
+            data_vars[key] = (self.paths, self.array(key, units), attrs)
+        status = self.status_array()
+        data_vars["status"] = (self.paths, status.astype(str))
+        data_vars["converged"] = (self.paths, np.vectorize(lambda s: s in ("converged", "flagged", "compact"),
+                                                           otypes=[bool])(status))
+        coords = {p: np.asarray(v, dtype=float) for p, v in self.axes.items()}
+        return xr.Dataset(data_vars, coords=coords, attrs={
+            "granmodel_kind": "grid", "units_system": units, "paths": json.dumps(self.paths),
+            "problem": json.dumps(None if self.problem is None else self.problem.model_dump(mode="json", by_alias=True)),
+            "granmodel_version": envelope("grid", {})["granmodel_version"]})
+
+    def to_dataframe(self, units: str = "dimensionless"):
+        """The grid as a long table: a row per point (MultiIndex of the swept paths)."""
+        return self.to_xarray(units).to_dataframe()
+
+    def to_dict(self) -> dict:
+        """What ``granmodel sweep --json`` writes for two or more fields (kind "grid")."""
+        return envelope("grid", {
+            "axes": {p: list(v) for p, v in self.axes.items()},
+            "problem": None if self.problem is None else self.problem.model_dump(mode="json", by_alias=True),
+            "points": [_point_record(list(p), s) for p, s in zip(self.points, self.solutions)],
+            "failures": [list(p) for p in self.failures],
+            "flagged": [list(p) for p in self.flagged],
+            "interrupted": self.interrupted, "complete": self.complete, "stopped": self.stopped})
+
+    def to_json(self, path) -> None:
+        atomic_write_json(path, self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "GridResult":
+        problem = None if data.get("problem") is None else Problem.model_validate(data["problem"])
+        result = cls({p: list(v) for p, v in data["axes"].items()}, problem=problem,
+                     interrupted=bool(data["interrupted"]), stopped=data.get("stopped", ""))
+        result.solutions = [_point_solution(problem, result.paths, rec) for rec in data["points"]]
+        return result
+
+    @classmethod
+    def from_json(cls, path) -> "GridResult":
+        return cls.from_dict(read_result(path, "grid"))
+
+    def rerun(self, progress: bool = False) -> "GridResult":
+        if self.problem is None:
+            raise InputError("this grid did not record its problem; it cannot be re-run")
+        return grid_sweep(self.problem, self.axes, progress=progress)
+
+    def plot(self, key: str, path=None):
+        """A map of summary ``key`` over a two-field grid (:func:`granmodel.plotting.plot_grid`)."""
+        from granmodel.plotting import plot_grid
+
+        return plot_grid(self, key, path=path)
+
+
+def _neighbour(index: tuple, done: dict):
+    """The solved neighbour a grid point warm-starts from: one step back along the last axis that can
+    step back and whose point converged; (axis, its index) or None."""
+    for axis in reversed(range(len(index))):
+        if index[axis] > 0:
+            back = index[:axis] + (index[axis] - 1,) + index[axis + 1:]
+            sol = done.get(back)
+            if sol is not None and sol.converged and sol.state is not None:
+                return axis, back
+    return None
+
+
+def grid_sweep(problem: Problem, axes: dict, progress: bool = True, solver: NewtonSolver | None = None) -> GridResult:
+    """Solve ``problem`` on the product grid of ``axes`` ({dotted path: values}, two or more paths).
+
+    Points are solved in C order (the last path fastest), each warm-started from its solved neighbour
+    one step back along the last axis that has one (along a row; the first point of a row from the
+    row before), with the step halving of :func:`sweep` along that axis.  Every point is validated
+    before the first solve (:class:`InputError` naming the path and value).  A point whose solve raises
+    becomes a failed point; Ctrl-C returns the points finished so far (``interrupted``).
+    """
+    axes = {str(p): list(v) for p, v in dict(axes).items()}
+    if len(axes) < 1:
+        raise InputError("grid sweep: give at least one field")
+    for path, values in axes.items():
+        validate_values(problem, path, values)
+    result = GridResult(axes, problem=problem)
+    shape = result.shape
+    total = int(np.prod(shape))
+    if total > 1_000_000:
+        raise InputError(f"grid sweep of {total} points: at most 1000000 in one call")
+    paths = result.paths
+    combos = list(itertools.product(*(range(n) for n in shape)))
+    targets = {}
+    for index in combos:  # every combination validated first
+        values = [axes[p][i] for p, i in zip(paths, index)]
+        target = problem
+        try:
+            for path, value in zip(paths, values):
+                target = target.replace(path, value)
+        except (ValidationError, ValueError, TypeError) as exc:
+            raise InputError(f"grid sweep: the point {dict(zip(paths, values))} is invalid ({exc})") from exc
+        targets[index] = target
+    solver = sweep_solver(problem) if solver is None else solver
+    done = {}
+    try:
+        for index in tqdm(combos, desc=" × ".join(paths), disable=not progress, leave=False):
+            near = _neighbour(index, done)
+            t0 = time.perf_counter()
+            if near is None:
+                sol = solve_point(targets[index], paths[-1], axes[paths[-1]][index[-1]], None, None, solver)
+            else:
+                axis, back = near
+                path = paths[axis]
+                base = targets[back]  # the neighbour's problem: only ``path`` differs
+                sol = solve_point(base, path, axes[path][index[axis]], done[back], axes[path][back[axis]], solver)
+            log.debug("grid point %s: %s in %.3f s", dict(zip(paths, (axes[p][i] for p, i in zip(paths, index)))),
+                      sol.status, time.perf_counter() - t0)
+            done[index] = sol
+            result.solutions.append(sol)
+    except KeyboardInterrupt:
+        result.interrupted = True
+        result.stopped = f"interrupted after {len(result.solutions)} of {total} points"
     return result
 
 

@@ -38,7 +38,7 @@ from granmodel.discretisation.meshes import mass_mesh
 from granmodel.layout import NamedLayout
 from granmodel.models.base import Coordinate, Model, ModelMismatchError
 from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
-from granmodel.models.isotropic.outputs import COMMON_PROFILES, COMMON_SUMMARY, IsotropicOutputs
+from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, IsotropicOutputs
 
 
 class IsotropicFreeSurface(Model):
@@ -49,7 +49,7 @@ class IsotropicFreeSurface(Model):
     coordinate = Coordinate("x", "mass fraction below, m/m_t", "[0, 1] (free surface at x = 1)")
     states = NamedLayout([("ln_w", 1), ("q_over_w", 1)])  # L = ln T^½, Q = q/T^½
     algebraics = NamedLayout([("logit_nu", 1)])  # λ = logit(ν/ν_m)
-    summary_outputs = COMMON_SUMMARY
+    summary_outputs = SUMMARY
     profile_outputs = COMMON_PROFILES
 
     @classmethod

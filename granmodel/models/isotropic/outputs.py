@@ -5,16 +5,22 @@ import numpy as np
 from scipy.integrate import simpson
 from scipy.optimize import brentq
 
+from granmodel.models.base import Output
 from granmodel.models.outputs import (
     COMMON_PROFILES,
     COMMON_SUMMARY,
+    MASS_FLOW,
     MASS_FRACTION_HEIGHT,
     Outputs,
     gauss_points,
     slip_direction_deg,
 )
 
-__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "IsotropicOutputs"]
+SUMMARY = COMMON_SUMMARY + (
+    Output("mass_flow_t", "mass flow along t, ∫ν u_t dz = m_t u_t", MASS_FLOW, r"$\int\nu u_t\,dz$"),
+    Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz = m_t u_τ", MASS_FLOW, r"$\int\nu u_\tau\,dz$"),
+)
+__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "SUMMARY", "IsotropicOutputs"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
 _GL = np.polynomial.legendre.leggauss(16)
 
@@ -111,7 +117,7 @@ class IsotropicOutputs(Outputs):
         return float(brentq(lambda s: self.density_slope(np.array([s]))[0], x[k], x[k + 1], xtol=1e-15))
 
     def summary(self) -> dict:
-        """The COMMON_SUMMARY keys; "top" values at the free surface x = 1; u is uniform (the floor slip)."""
+        """The SUMMARY keys; "top" values at the free surface x = 1; u is uniform (the floor slip)."""
         w, q, nu = self.fields(np.array([0.0, 1.0]))
         x_peak = self.density_peak()
         nu_max = float(self.fields(np.array([x_peak]))[2][0])
@@ -127,6 +133,8 @@ class IsotropicOutputs(Outputs):
             "slip": slip,
             "slip_direction_deg": slip_direction_deg(u[0], u[1], float(w[0])),
             "q_base": float(q[0]),
+            # ∫ν u dz = m_t u with the uniform velocity of the Chapter 5 model (Section 5.1) and (4.50)
+            "mass_flow_t": self.m_t * float(u[0]), "mass_flow_tau": self.m_t * float(u[1]),
         }
 
     def profile_fields(self, x) -> dict:
