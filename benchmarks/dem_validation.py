@@ -104,7 +104,7 @@ def block_values(run_dir: Path, area: float) -> dict:
 
 
 def run_case(name: str, label: str, changes: dict, dem: dict, work: Path, quick: bool) -> dict:
-    from granmodel.dem.run import INPUT, RESULT, run_setup
+    from granmodel.dem.runner import INPUT, RESULT, run_setup
 
     problem = problem_of(changes)
     opts = options_of(problem, dem, quick)

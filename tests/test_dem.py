@@ -215,6 +215,16 @@ def test_bad_input_is_a_clear_error():
         build(fig51(), {**FAST, "averaging_periods": 7, "blocks": 5})
 
 
+def test_the_run_function_is_not_shadowed_by_a_submodule():
+    import importlib
+
+    import granmodel.dem
+
+    for name in ("builder", "analysis", "engine", "runner", "worker", "cli"):
+        importlib.import_module(f"granmodel.dem.{name}")
+    assert callable(granmodel.dem.run) and granmodel.dem.run.__module__ == "granmodel.dem"
+
+
 def test_lammps_missing_is_a_clear_error_with_the_install_command(monkeypatch, tmp_path):
     import sys
 
@@ -231,7 +241,7 @@ def test_lammps_missing_is_a_clear_error_with_the_install_command(monkeypatch, t
 
 def test_mpi_needs_a_launcher_and_a_positive_rank_count(monkeypatch, tmp_path):
     from granmodel.dem import LammpsUnavailableError, engine
-    from granmodel.dem import run as run_module
+    from granmodel.dem import runner as run_module
     from granmodel.dem.cli import add_commands
 
     s = build(fig51(), FAST)
@@ -298,7 +308,7 @@ def test_cli_registers_dem_and_compare(tmp_path):
 
 @needs_lammps
 def test_head_on_collisions_restitute_e_and_e_w():
-    from granmodel.dem.run import measure_restitution
+    from granmodel.dem.runner import measure_restitution
 
     s = build(fig51(**{"particles.restitution": 0.85, "boundary.restitution": 0.7}), FAST)
     assert measure_restitution(s, "pp", speed=2.0) == pytest.approx(0.85, abs=1e-6)
@@ -338,7 +348,7 @@ def test_a_few_hundred_steps_move_the_floor_as_the_theory_says():
 
 @needs_lammps
 def test_an_interrupted_run_leaves_no_result_and_resumes(tmp_path, monkeypatch):
-    from granmodel.dem import run as run_module
+    from granmodel.dem import runner as run_module
     from granmodel.dem.analysis import Accumulator as Acc
 
     s = build(fig51(**{"bed.mass_holdup": 1.0}), {**FAST, "equilibration_periods": 2, "averaging_periods": 4,
@@ -372,7 +382,7 @@ TINY = {**FAST, "equilibration_periods": 2, "averaging_periods": 4, "blocks": 2,
 
 @needs_mpi
 def test_mpi_run_on_two_ranks_matches_the_serial_run(tmp_path):
-    from granmodel.dem.run import run_setup
+    from granmodel.dem.runner import run_setup
 
     s = build(fig51(**{"bed.mass_holdup": 1.0}), TINY)
     serial = run_setup(s, tmp_path / "serial", progress=False)
@@ -398,7 +408,7 @@ def test_the_overlap_is_reduced_over_ranks_and_a_serial_checkpoint_resumes_on_tw
     script = (
         "import numpy as np\n"
         "from granmodel.dem.engine import new_instance\n"
-        "from granmodel.dem.run import _OVERLAP, _reduced_max\n"
+        "from granmodel.dem.runner import _OVERLAP, _reduced_max\n"
         "lmp = new_instance()\n"
         "lmp.commands_string('units lj\\natom_style sphere\\nprocessors * * 1\\n"
         "region b block 0 4 0 4 0 4\\ncreate_box 1 b\\ncreate_atoms 1 single 1 1 1\\n"
@@ -417,7 +427,7 @@ def test_the_overlap_is_reduced_over_ranks_and_a_serial_checkpoint_resumes_on_tw
     assert [(r, float(v), int(n)) for _, r, v, n in lines] == [("0", 1.5, 1), ("1", 1.5, 1)]  # rank 1's value
 
     # a serial run cut off after its first block, finished on two ranks
-    from granmodel.dem import run as run_module
+    from granmodel.dem import runner as run_module
     from granmodel.dem.analysis import Accumulator as Acc
 
     s = build(fig51(**{"bed.mass_holdup": 1.0}), TINY)
@@ -437,3 +447,18 @@ def test_the_overlap_is_reduced_over_ranks_and_a_serial_checkpoint_resumes_on_tw
     resumed = run_module.run_setup(s, tmp_path, progress=False, ranks=2)
     assert resumed["checks"]["mpi_ranks"] == 2 and resumed["checks"]["particles_lost"] == 0
     assert "read_restart" in (tmp_path / "log.lammps").read_text()
+
+
+@needs_mpi
+def test_a_failed_mpi_run_is_an_error_and_leaves_no_result(tmp_path, monkeypatch):
+    import shutil
+
+    from granmodel.dem import runner as run_module
+    from granmodel.errors import GranmodelError
+
+    s = build(fig51(**{"bed.mass_holdup": 1.0}), TINY)
+    (tmp_path / "result.json").write_text('{"kind": "granmodel-dem", "from": "an earlier run"}')
+    monkeypatch.setattr(run_module.sys, "executable", shutil.which("false"))  # every rank fails at once
+    with pytest.raises(GranmodelError, match="MPI run on 2 ranks failed"):
+        run_module.run_setup(s, tmp_path, progress=False, ranks=2)
+    assert not (tmp_path / "result.json").exists()

@@ -34,7 +34,7 @@ def load_config(path) -> tuple[Problem, dict]:
 
 def cmd_dem(args) -> int:
     from granmodel.dem.builder import build
-    from granmodel.dem.run import run_setup
+    from granmodel.dem.runner import run_setup
 
     ranks = getattr(args, "mpi", None)
     if ranks is not None and ranks < 1:

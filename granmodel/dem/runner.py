@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -260,6 +261,8 @@ def run_mpi(setup: DEMSetup, out_dir, ranks: int, progress: bool = True, resume:
             proc.kill()
             proc.wait()
         raise
+    if rc in (130, -signal.SIGINT):  # the ranks were interrupted (a Ctrl-C this process did not see itself)
+        raise KeyboardInterrupt
     if rc != 0 or not (out / RESULT).exists():
         raise GranmodelError(f"the MPI run on {ranks} ranks failed (mpiexec exit code {rc}); see the messages above "
                              f"and {out / 'log.lammps'}; rerunning resumes from the last checkpoint")
