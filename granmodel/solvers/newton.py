@@ -28,6 +28,10 @@ CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped 
 
 @dataclass
 class NewtonResult:
+    """The outcome of a Newton solve: unknowns x (None if no guess could be built), whether ‖R‖∞ met the
+    tolerance, iterations, the final ‖R‖∞, the method that produced x, a message and (damped Newton) ‖R‖∞
+    at each iteration."""
+
     x: np.ndarray
     converged: bool
     iterations: int

@@ -25,6 +25,8 @@ from granmodel.testing import strategies as gst
 
 @dataclass
 class PropertyResult:
+    """One checked property: its name, status (passed, failed or skipped) and detail (e.g. the counterexample)."""
+
     name: str
     status: str  # "passed" | "failed" | "skipped"
     detail: str = ""
@@ -32,6 +34,8 @@ class PropertyResult:
 
 @dataclass
 class Report:
+    """The results of checking one plugin (``plugin`` of ``kind`` model, closure or boundary), one per property."""
+
     plugin: str
     kind: str
     results: list = field(default_factory=list)
