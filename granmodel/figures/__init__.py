@@ -1,10 +1,13 @@
 """Reproduce the thesis figures: ``granmodel figures`` (Chapter 2 homogeneous flows, Chapters 5, 6)."""
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from granmodel.errors import InputError
 from granmodel.figures import chapter2, chapter5, chapter6
+
+log = logging.getLogger(__name__)
 
 
 def _key(number: str) -> tuple:
@@ -21,6 +24,38 @@ def figure_numbers() -> list:
     return sorted(numbers, key=_key)
 
 
+def _titles() -> dict:
+    """number → short title, from the figure specifications."""
+    titles = dict(chapter2.TITLES)
+    for fig in chapter5.PROFILE_FIGURES:
+        what = {"5.1": "T^½(z)", "5.2": "ν(z)", "5.3": "T^½(z)", "5.4": "ν(z)"}
+        case = fig.title.split(": ", 1)[-1]
+        for n in fig.numbers:
+            others = [m for m in fig.numbers if m != n]
+            titles[n] = f"profile {what.get(n, '')} for {', '.join(fig.cases)}; {case}".replace("  ", " ") + (
+                f" (drawn with {', '.join(others)})" if others else "")
+    titles.update({fig.number: fig.caption for fig in chapter5.SWEEP_FIGURES})
+    titles["6.1"] = "velocity distribution T^½ P(C_n) at z = 3, θ = 0 (drawn with 6.3)"
+    titles["6.3"] = "velocity distribution T^½ P(C_t) at z = 3, θ = 0 (drawn with 6.1)"
+    pretty = {"T_sqrt": "T^½", "nu": "ν", "T_n": "T_n^½", "T_t": "T_t^½", "T_tau": "T_τ^½", "u_t": "u_t"}
+    for numbers, keys, cases, _ in chapter6.PROFILES:
+        # one panel per key; with one key more than figures, the first figure is T^½ and ν (Figs 6.5, 6.24, 6.30)
+        own = ([keys[:2]] + [[k] for k in keys[2:]] if len(keys) == len(numbers) + 1 else [keys] * len(numbers))
+        for n, shown in zip(numbers, own):
+            others = [m for m in numbers if m != n]
+            titles[n] = (f"profiles {', '.join(pretty.get(k, k) + '(z)' for k in shown)} for {', '.join(cases)}"
+                         + (f" (drawn with {', '.join(others)})" if others else ""))
+    titles.update({fig.number: fig.caption for fig in chapter6.SWEEPS})
+    titles["6.38"] = "θ of the largest mass flow along t vs Δ_t"
+    return titles
+
+
+def figure_list() -> list:
+    """[(number, short title)] of every figure ``make_figures`` draws, in order (``figures --list``)."""
+    titles = _titles()
+    return [(n, titles.get(n, "")) for n in figure_numbers()]
+
+
 def check_only(only) -> list | None:
     """``only`` as a list of known figure numbers; :class:`InputError` listing the valid ones otherwise."""
     if only is None:
@@ -35,7 +70,9 @@ def check_only(only) -> list | None:
 
 
 def make_figures(out: Path, only=None, progress: bool = True) -> list:
-    """Write each figure as PNG + JSON into ``out``; return the failed points (printed too).
+    """Write each figure as PNG + JSON into ``out``; return the failed points (each also logged as a
+    warning).  Progress: one INFO record per figure on this package's loggers ("Fig 5.5: wrote
+    …/fig5_5.png, …/fig5_5.json (2.3 s)").
 
     ``only``: figure numbers to make (all if None); an unknown number is an :class:`InputError`
     raised before anything is computed or written."""
@@ -44,5 +81,5 @@ def make_figures(out: Path, only=None, progress: bool = True) -> list:
     out.mkdir(parents=True, exist_ok=True)
     failures = chapter2.make(out, only) + chapter5.make(out, only, progress) + chapter6.make(out, only, progress)
     for item in failures:
-        print(f"failed: {item}")
+        log.warning("failed: %s", item)
     return failures

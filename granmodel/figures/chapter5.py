@@ -9,17 +9,21 @@ recorded in docs/reconstructions.md.
 from __future__ import annotations
 
 import copy
+import logging
 from dataclasses import dataclass, field
 from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
+from granmodel.figures._progress import made
 from granmodel.io import atomic_write_json
 from granmodel.parameters.problem import Problem, load_mapping
-from granmodel.plotting import plot_profiles, plot_sweep
+from granmodel.plotting import case_title, field_label, plot_curves, plot_profiles, save, summary_output
 from granmodel.simulation import solve
 from granmodel.studies.sweep import sweep
+
+log = logging.getLogger(__name__)
 
 
 def _base() -> dict:
@@ -46,7 +50,11 @@ def _config(overrides: dict) -> Problem:
 
 @dataclass
 class SweepFigure:
-    """One swept field, several series; ``outputs`` maps summary key → line style."""
+    """One swept field, several series; ``outputs`` maps summary key → line style.
+
+    The axes are labelled from the swept field (:func:`granmodel.plotting.field_label`) and the
+    declared outputs (symbol and scale; a second scale on a twin axis); ``xlabel``/``ylabel``, when
+    given, replace those labels."""
 
     number: str
     caption: str
@@ -54,8 +62,8 @@ class SweepFigure:
     values: list
     series: dict
     outputs: dict
-    xlabel: str
-    ylabel: str
+    xlabel: str | None = None
+    ylabel: str | None = None
     common: dict = field(default_factory=dict)
 
 
@@ -71,23 +79,23 @@ SLIP_COMMON = {"vibration.phase_nt_deg": 0.0}
 SWEEP_FIGURES = [
     SweepFigure("5.5", "T^1/2 at z = 0 (solid) and at the top (dashed) vs φ; Δt = .22, θ = 90°, α = 90°, E = 4",
                 "vibration.phi_deg", PHI, SPACING_SERIES, {"T_sqrt_base": "-", "T_sqrt_top": "--"},
-                "φ (deg)", r"$\mathcal{T}^{1/2}$", FIG55_COMMON),
+                common=FIG55_COMMON),
     SweepFigure("5.6", "ν(β_d) (solid) and ν(0) (dashed) vs φ", "vibration.phi_deg", PHI, SPACING_SERIES,
-                {"nu_max": "-", "nu_base": "--"}, "φ (deg)", r"$\nu$", FIG55_COMMON),
+                {"nu_max": "-", "nu_base": "--"}, common=FIG55_COMMON),
     SweepFigure("5.7", "β_d (solid) and β (dashed) vs φ", "vibration.phi_deg", PHI, SPACING_SERIES,
-                {"beta_d": "-", "beta": "--"}, "φ (deg)", "height", FIG55_COMMON),
+                {"beta_d": "-", "beta": "--"}, common=FIG55_COMMON),
     SweepFigure("5.8", "slip u vs θ; φ = 0, ξnt = 0 (see module note), square Δ = .22", "vibration.theta_deg",
-                THETA, ENERGY_SERIES, {"slip": "-"}, "θ (deg)", "u", SLIP_COMMON),
+                THETA, ENERGY_SERIES, {"slip": "-"}, common=SLIP_COMMON),
     SweepFigure("5.9", "T^1/2(0) vs θ; φ = 0, ξnt = 0, square Δ = .22", "vibration.theta_deg", THETA,
-                ENERGY_SERIES, {"T_sqrt_base": "-"}, "θ (deg)", r"$\mathcal{T}^{1/2}(0)$", SLIP_COMMON),
+                ENERGY_SERIES, {"T_sqrt_base": "-"}, common=SLIP_COMMON),
     SweepFigure("5.10", "slip u vs φ; θ = 54.74°, ξnt = 0, E = 4, square Δ = .22", "vibration.phi_deg", PHI,
-                PHASE_SERIES, {"slip": "-"}, "φ (deg)", "u", SLIP_COMMON),
+                PHASE_SERIES, {"slip": "-"}, common=SLIP_COMMON),
     SweepFigure("5.11", "direction of motion η = atan(uτ/ut) vs φ", "vibration.phi_deg", PHI, PHASE_SERIES,
-                {"slip_direction_deg": "-"}, "φ (deg)", "η (deg)", SLIP_COMMON),
+                {"slip_direction_deg": "-"}, common=SLIP_COMMON),
     SweepFigure("5.12", "slip u vs α; θ = 45°, φ = 0, ξnt = 0, Δt = Δα = .22", "boundary.angle_deg", ALPHA,
-                ENERGY_SERIES, {"slip": "-"}, "α (deg)", "u", {**SLIP_COMMON, "vibration.theta_deg": 45.0}),
+                ENERGY_SERIES, {"slip": "-"}, common={**SLIP_COMMON, "vibration.theta_deg": 45.0}),
     SweepFigure("5.13", "direction of motion η vs α", "boundary.angle_deg", ALPHA, ENERGY_SERIES,
-                {"slip_direction_deg": "-"}, "α (deg)", "η (deg)", {**SLIP_COMMON, "vibration.theta_deg": 45.0}),
+                {"slip_direction_deg": "-"}, common={**SLIP_COMMON, "vibration.theta_deg": 45.0}),
 ]
 
 
@@ -103,7 +111,7 @@ class ProfileFigure:
 
 FLAT = {"boundary.kind": "flat"}
 PROFILE_FIGURES = [
-    ProfileFigure(("5.1", "5.2"), "Figs 5.1/5.2: φ = 0, ξ = 90°, E = 4, α = 90°, Δ = .22 (dots: 99 % of m_t below)",
+    ProfileFigure(("5.1", "5.2"), "Figs 5.1/5.2: φ = 0, ξ = 90°, E = 4, α = 90°, Δ = .22",
                   {f"θ = {t:g}°": {"vibration.theta_deg": t} for t in (90.0, 54.74, 35.26, 0.0)}),
     ProfileFigure(("5.3", "5.4"), "Figs 5.3/5.4: flat boundary, θ = 54.74°, φ = 45°, ξ = 90° (theory only: the "
                   "simulation points of Lan & Rosato (1995) are not in the text)",
@@ -117,11 +125,14 @@ def _profile_figures(out: Path, only) -> list:
     for fig in PROFILE_FIGURES:
         if only is not None and not set(fig.numbers) & set(only):
             continue
-        sols = [solve(_config({**fig.common, **overrides})) for overrides in fig.cases.values()]
-        labels = list(fig.cases)
-        stem = "fig" + "_".join(n.replace(".", "_") for n in fig.numbers)
-        plot_profiles(sols, labels, out / f"{stem}.png", fig.title)
-        atomic_write_json(out / f"{stem}.json", {lab: {**s.summary, "status": s.status} for lab, s in zip(labels, sols)})
+        with made(log, "Figs " + "/".join(fig.numbers)) as written:
+            sols = [solve(_config({**fig.common, **overrides})) for overrides in fig.cases.values()]
+            labels = list(fig.cases)
+            stem = "fig" + "_".join(n.replace(".", "_") for n in fig.numbers)
+            plot_profiles(sols, labels, out / f"{stem}.png", fig.title)
+            atomic_write_json(out / f"{stem}.json",
+                              {lab: {**s.summary, "status": s.status} for lab, s in zip(labels, sols)})
+            written += [out / f"{stem}.png", out / f"{stem}.json"]
         failures += [f"{'/'.join(fig.numbers)} {lab}" for lab, s in zip(labels, sols) if not s.converged]
     return failures
 
@@ -138,26 +149,42 @@ def sweep_figures(out: Path, figures, config, only=None, progress: bool = True) 
     for fig in figures:
         if only is not None and fig.number not in only:
             continue
-        curves, data, styles, colors = {}, {}, {}, {}
-        for index, (label, overrides) in enumerate(fig.series.items()):
-            problem = config({**fig.common, **overrides})
-            key = (problem.model_dump_json(), fig.path, tuple(fig.values))
-            if key not in done:
-                done[key] = sweep(problem, fig.path, fig.values, progress=progress)
-            result = done[key]
-            table = result.table()
-            failures += [f"{fig.number} {label} {fig.path}={v:g}" for v in result.failures]
-            ok = table["converged"].astype(bool)
-            for j, (key, style) in enumerate(fig.outputs.items()):
-                name = f"{label} {key}".strip() if len(fig.outputs) > 1 else label
-                curves[name] = np.where(ok, table[key], np.nan)
-                styles[name], colors[name] = style, f"C{index if len(fig.series) > 1 else j}"
-            data[label] = {**{k: v.tolist() for k, v in table.items()},
-                           "flags": [s.flags + [n for n in s.limit_notes if n not in s.flags] for s in result.solutions]}
-            if result.interrupted:
-                raise KeyboardInterrupt
-        stem = f"fig{fig.number.replace('.', '_')}"
-        plot_sweep(np.asarray(fig.values), curves, fig.xlabel, fig.ylabel, out / f"{stem}.png",
-                   f"Fig {fig.number}: {fig.caption}", styles, colors)
-        atomic_write_json(out / f"{stem}.json", data)
+        with made(log, f"Fig {fig.number}") as written:
+            failures += _sweep_figure(out, fig, config, progress, done, written)
+    return failures
+
+
+def _sweep_figure(out: Path, fig: SweepFigure, config, progress: bool, done: dict, written: list) -> list:
+    curves, data, problems, failures = [], {}, [], []
+    for index, (label, overrides) in enumerate(fig.series.items()):
+        problem = config({**fig.common, **overrides})
+        problems.append(problem)
+        key = (problem.model_dump_json(), fig.path, tuple(fig.values))
+        if key not in done:
+            done[key] = sweep(problem, fig.path, fig.values, progress=progress)
+        result = done[key]
+        table = result.table()
+        failures += [f"{fig.number} {label} {fig.path}={v:g}" for v in result.failures]
+        ok = table["converged"].astype(bool)
+        for j, (key, style) in enumerate(fig.outputs.items()):
+            output = summary_output(result.solutions, key, problem)
+            symbol = output.symbol or output.name
+            name = f"{label} {symbol}".strip() if len(fig.outputs) > 1 else (label or symbol)
+            curves.append({"y": np.where(ok, table[key], np.nan), "output": output, "label": name, "style": style,
+                           "color": f"C{index if len(fig.series) > 1 else j}"})
+        data[label] = {**{k: v.tolist() for k, v in table.items()},
+                       "flags": [s.flags + [n for n in s.limit_notes if n not in s.flags] for s in result.solutions]}
+        if result.interrupted:
+            raise KeyboardInterrupt
+    stem = f"fig{fig.number.replace('.', '_')}"
+    vary = [fig.path] + [p for overrides in fig.series.values() for p in overrides]
+    title = f"Fig {fig.number}: {fig.caption}\n{case_title(problems, vary=vary)}"
+    figure = plot_curves(np.asarray(fig.values, float), curves, field_label(fig.path), title=title)
+    if fig.xlabel is not None:
+        figure.axes[0].set_xlabel(fig.xlabel)
+    if fig.ylabel is not None:
+        figure.axes[0].set_ylabel(fig.ylabel)
+    save(figure, out / f"{stem}.png")
+    atomic_write_json(out / f"{stem}.json", data)
+    written += [out / f"{stem}.png", out / f"{stem}.json"]
     return failures

@@ -12,19 +12,26 @@ t-motion vs α), Fig 6.44 uses ξ_nt = 0 (its caption's 90° gives no motion), F
 """
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 from granmodel.closures.velocity_distribution import marginal_distribution
+from granmodel.figures._progress import made
 from granmodel.figures.chapter5 import SweepFigure, sweep_figures
 from granmodel.figures.chapter5 import _config as chapter5_config
 from granmodel.io import atomic_write_json
+from granmodel.models.base import Output
 from granmodel.parameters.problem import Problem
-from granmodel.plotting import plot_profile_panels, plot_sweep, plt, save
+from granmodel.plotting import case_title, field_label, plot_curves, plot_profile_panels, save
 from granmodel.simulation import solve
 from granmodel.studies.sweep import maximise
+from granmodel.units import DEGREE
+
+log = logging.getLogger(__name__)
 
 DRIVEN = {"vibration.phase_nt_deg": 0.0}
 TAU_DRIVEN = {"vibration.theta_deg": 54.74, "vibration.phi_deg": 90.0, "vibration.phase_ntau_deg": 0.0}
@@ -55,59 +62,58 @@ def _config(overrides: dict) -> Problem:
     return chapter5_config(overrides).replace("closure", "anisotropic")
 
 
-def _trio(n: int, swept: str, values, common: dict, label: str, unit: str = "") -> list:
+def _trio(n: int, swept: str, values, common: dict, label: str) -> list:
     """Figs 6.n, 6.n+1, 6.n+2 of one swept field: base temperatures, ν(0) and ν(β_d), β and β_d."""
     return [SweepFigure(f"6.{n}", f"T (dashed), T_n, T_t, T_τ at z = 0 vs {label}", swept, values, ONE, BASE_T,
-                        label + unit, "temperature", common),
+                        common=common),
             SweepFigure(f"6.{n + 1}", f"ν(β_d) (solid), ν(0) (dashed) vs {label}", swept, values, ONE, DENSITY,
-                        label + unit, r"$\nu$", common),
+                        common=common),
             SweepFigure(f"6.{n + 2}", f"β (solid), β_d (dashed) vs {label}", swept, values, ONE, HEIGHTS,
-                        label + unit, "height", common)]
+                        common=common)]
 
 
-def _motion(number: str, caption: str, swept: str, values, common: dict, xlabel: str, outputs=MOTION):
-    return SweepFigure(number, caption, swept, values, ONE, outputs, xlabel, "u, mass flow", common)
+def _motion(number: str, caption: str, swept: str, values, common: dict, outputs=MOTION):
+    """Floor and top velocities (left axis) and the mass flow (dashed, right axis) against one field."""
+    return SweepFigure(number, caption, swept, values, ONE, outputs, common=common)
 
 
 SWEEPS = [
-    SweepFigure("6.9", "T (dashed), T_n, T_t, T_τ at z = 0 vs θ", "vibration.theta_deg", THETA, ONE, BASE_T,
-                "θ (deg)", "temperature"),
+    SweepFigure("6.9", "T (dashed), T_n, T_t, T_τ at z = 0 vs θ", "vibration.theta_deg", THETA, ONE, BASE_T),
     SweepFigure("6.10", "T (dashed), T_n, T_t, T_τ at the top (ν = 1e-6) vs θ", "vibration.theta_deg", THETA, ONE,
-                TOP_T, "θ (deg)", "temperature"),
-    *_trio(10, "vibration.theta_deg", THETA, {}, "θ", " (deg)")[1:],
+                TOP_T),
+    *_trio(10, "vibration.theta_deg", THETA, {}, "θ")[1:],
     SweepFigure("6.13", "T, T_n, T_t, T_τ at z = 0 vs φ; θ = 90°, Δ_t = Δ_α = .22", "vibration.phi_deg", PHI, ONE,
-                BASE_T, "φ (deg)", "temperature", {"vibration.theta_deg": 90.0}),
+                BASE_T, common={"vibration.theta_deg": 90.0}),
     SweepFigure("6.14", "T, T_n, T_t, T_τ at z = 0 vs φ; θ = 90°, Δ_t = .22, Δ_α = .11", "vibration.phi_deg", PHI,
-                ONE, BASE_T, "φ (deg)", "temperature", {"vibration.theta_deg": 90.0, "boundary.spacing_alpha": 0.11}),
+                ONE, BASE_T, common={"vibration.theta_deg": 90.0, "boundary.spacing_alpha": 0.11}),
     *_trio(15, "boundary.spacing_alpha", SPACING, TAU_ONLY, "Δ_α"),
-    *_trio(18, "boundary.angle_deg", ALPHA, TAU_ONLY, "α", " (deg)"),
+    *_trio(18, "boundary.angle_deg", ALPHA, TAU_ONLY, "α"),
     *_trio(21, "vibration.energy", ENERGY, OBLIQUE, "E"),
     *_trio(27, "bed.mass_holdup", MASS, NORMAL, "m_t"),
     *_trio(33, E_EW, RESTITUTION, NORMAL, "e = e_w"),
     _motion("6.37", "u_t(0), u_t(h) (solid), mass flow (dashed) vs θ; ξnt = 0", "vibration.theta_deg",
-            list(np.linspace(5.0, 85.0, 17)), DRIVEN, "θ (deg)"),
+            list(np.linspace(5.0, 85.0, 17)), DRIVEN),
     _motion("6.39", "u_t(0), u_t(h), mass flow vs ξnt; θ = 60°", "vibration.phase_nt_deg", PHASE,
-            {"vibration.theta_deg": 60.0}, "ξnt (deg)"),
+            {"vibration.theta_deg": 60.0}),
     SweepFigure("6.40", "T, T_n, T_t, T_τ at z = 0 vs ξnt; θ = 60° (JSON: β, β_d, ν(0), ν(β_d))",
-                "vibration.phase_nt_deg", PHASE, ONE, BASE_T, "ξnt (deg)", "temperature",
-                {"vibration.theta_deg": 60.0}),
+                "vibration.phase_nt_deg", PHASE, ONE, BASE_T, common={"vibration.theta_deg": 60.0}),
     _motion("6.41", "u_τ(0), u_τ(h), mass flow in τ vs Δ_α; θ = 54.74°, φ = 90°, ξnτ = 0", "boundary.spacing_alpha",
-            SPACING, TAU_DRIVEN, "Δ_α", MOTION_TAU),
+            SPACING, TAU_DRIVEN, MOTION_TAU),
     _motion("6.42", "u_τ(0), u_τ(h), mass flow in τ vs α; θ = 54.74°, φ = 90°, ξnτ = 0 (captions of 6.42/6.43 "
-            "swapped: see module note)", "boundary.angle_deg", ALPHA, TAU_DRIVEN, "α (deg)", MOTION_TAU),
+            "swapped: see module note)", "boundary.angle_deg", ALPHA, TAU_DRIVEN, MOTION_TAU),
     _motion("6.43", "u_t(0), u_t(h), mass flow in t vs α; same case: no t motion at α = 0, 60°, 90°",
-            "boundary.angle_deg", ALPHA, TAU_DRIVEN, "α (deg)"),
+            "boundary.angle_deg", ALPHA, TAU_DRIVEN),
     _motion("6.44", "u_t(0), u_t(h), mass flow vs E; θ = 54.74°, ξnt = 0", "vibration.energy", ENERGY,
-            {**DRIVEN, **OBLIQUE}, "E"),
+            {**DRIVEN, **OBLIQUE}),
     _motion("6.46", "u_t(0), u_t(h), mass flow vs r; θ = 79.48°, Δ = −.15, ξnt = 0", "boundary.size_ratio",
-            SIZE_RATIO, SMALL_BUMPS, "r"),
+            SIZE_RATIO, SMALL_BUMPS),
     *_trio(47, "boundary.size_ratio", SIZE_RATIO, SMALL_BUMPS, "r"),
     _motion("6.51", "u_t(0), u_t(h), mass flow vs e = e_w; θ = 54.74°, ξnt = 0", E_EW, RESTITUTION,
-            {**DRIVEN, **OBLIQUE}, "e = e_w"),
+            {**DRIVEN, **OBLIQUE}),
     _motion("6.52", "u_t(0), u_t(h), mass flow vs e_w; e = .9, θ = 54.74°, ξnt = 0", "boundary.restitution",
-            list(np.linspace(0.6, 1.0, 17)), {**DRIVEN, **OBLIQUE}, "e_w"),
+            list(np.linspace(0.6, 1.0, 17)), {**DRIVEN, **OBLIQUE}),
     _motion("6.54", "u_t(0), u_t(h), mass flow vs m_t; θ = 54.74°, ξnt = 0", "bed.mass_holdup", MASS,
-            {**DRIVEN, **OBLIQUE}, "m_t"),
+            {**DRIVEN, **OBLIQUE}),
 ]
 
 
@@ -137,51 +143,87 @@ def _profiles(out: Path, only) -> list:
     for numbers, keys, cases, common in PROFILES:
         if only is not None and not set(numbers) & set(only):
             continue
-        sols = {label: solve(_config({**common, **o})) for label, o in cases.items()}
-        stem = "fig" + "_".join(n.replace(".", "_") for n in numbers)
-        plot_profile_panels(list(sols.values()), list(sols), keys, out / f"{stem}.png", "Figs " + ", ".join(numbers))
-        atomic_write_json(out / f"{stem}.json", {k: {**s.summary, "status": s.status} for k, s in sols.items()})
+        with made(log, "Figs " + "/".join(numbers)) as written:
+            sols = {label: solve(_config({**common, **o})) for label, o in cases.items()}
+            stem = "fig" + "_".join(n.replace(".", "_") for n in numbers)
+            plot_profile_panels(list(sols.values()), list(sols), keys, out / f"{stem}.png",
+                                "Figs " + ", ".join(numbers) + ": profiles (temperatures as square roots)")
+            atomic_write_json(out / f"{stem}.json", {k: {**s.summary, "status": s.status} for k, s in sols.items()})
+            written += [out / f"{stem}.png", out / f"{stem}.json"]
         failures += [f"{'/'.join(numbers)} {k}" for k, s in sols.items() if not s.converged]
     return failures
+
+
+DISTRIBUTION_HEIGHT = 3.0  # z of Figs 6.1/6.3 (σ)
+DISTRIBUTION_RANGE = 5.0  # |C_i|/T^½ drawn: the Gaussian's mass outside is 6e-7
+DISTRIBUTION_CASE = {"vibration.theta_deg": 0.0}
+
+
+def distribution_figure(sol, z: float = DISTRIBUTION_HEIGHT, points: int = 1001):
+    """Figs 6.1 (n) and 6.3 (t): the marginal velocity distributions (2.88)–(2.90) at height ``z`` as
+    probability densities in the plotted variable c = C_i/T^½, i.e. T^½ P(C_i = c T^½), so that each
+    curve integrates to 1 over c; dashed: the Gaussian of the same T.  Returns (figure, data)."""
+    ls = sol.local_state(z)
+    c = np.linspace(-DISTRIBUTION_RANGE, DISTRIBUTION_RANGE, points)
+    root = float(np.sqrt(ls["T"]))
+    fig = Figure(figsize=(7.6, 3.9), layout="constrained")
+    axes = fig.subplots(1, 2)
+    data = {"c": c.tolist()}
+    for ax, (i, name, tex) in zip(axes, ((2, "n", "n"), (0, "t", "t"))):
+        density = root * marginal_distribution(c * root, i, ls["T"], ls["Khat"], ls["gradT"], ls["G"], ls["e"])
+        gauss = np.exp(-c**2 / 2.0) / np.sqrt(2.0 * np.pi)
+        ax.plot(c, density, "-", color="C0", label="theory (2.88)–(2.90)")
+        ax.plot(c, gauss, "--", color="C1", label="Gaussian")
+        ax.set_xlabel(f"$C_{tex}/T^{{1/2}}$")
+        ax.set_ylabel(f"$T^{{1/2}}P(C_{tex})$")
+        ax.set_title(f"Fig {'6.1' if name == 'n' else '6.3'}: $C_{tex}$", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        data[f"density_{name}"] = density.tolist()
+    data["gaussian"] = gauss.tolist()
+    fig.suptitle(f"velocity distributions at $z$ = {z:g} σ, as densities in $C_i/T^{{1/2}}$ ($T^{{1/2}}$ = "
+                 f"{root:.4g} $(\\sigma g)^{{1/2}}$)\n{case_title(sol.problem)}", fontsize=8)
+    state = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ls.items()}
+    return fig, {"z": z, "local_state": state, **data}
 
 
 def _distributions(out: Path, only) -> list:
     """Figs 6.1/6.3: P(C_n), P(C_t) at z = 3 for θ = 0 (dashed: the Gaussian)."""
     if only is not None and not {"6.1", "6.3"} & set(only):
         return []
-    sol = solve(_config({"vibration.theta_deg": 0.0}))
-    if not sol.converged:
-        return ["6.1/6.3"]
-    ls = sol.local_state(3.0)
-    fig, axes = plt.subplots(1, 2, figsize=(7, 3.4))
-    c = np.linspace(-4.0, 4.0, 401)
-    for ax, (i, name) in zip(axes, ((2, "n"), (0, "t"))):
-        C = c * np.sqrt(ls["T"])
-        P = marginal_distribution(C, i, ls["T"], ls["Khat"], ls["gradT"], ls["G"], ls["e"])
-        ax.plot(c, P, "-", c, np.exp(-C**2 / (2 * ls["T"])) / np.sqrt(2 * np.pi * ls["T"]), "--")
-        ax.set_xlabel(f"C_{name}/T^1/2")
-        ax.set_ylabel(f"P(C_{name})")
-    fig.tight_layout()
-    save(fig, out / "fig6_1_6_3.png")
-    state = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in ls.items()}
-    atomic_write_json(out / "fig6_1_6_3.json", state)
+    with made(log, "Figs 6.1/6.3") as written:
+        sol = solve(_config(DISTRIBUTION_CASE))
+        if not sol.converged:
+            return ["6.1/6.3"]
+        fig, data = distribution_figure(sol)
+        save(fig, out / "fig6_1_6_3.png")
+        atomic_write_json(out / "fig6_1_6_3.json", data)
+        written += [out / "fig6_1_6_3.png", out / "fig6_1_6_3.json"]
     return []
+
+
+THETA_OPT = Output("theta_opt", "vibration angle θ of the largest mass flow along t", DEGREE, r"$\theta_{opt}$")
 
 
 def _optimum_theta(out: Path, only, progress: bool) -> list:
     """Fig 6.38: the θ of largest mass flow vs Δ_t (φ = 0, ξnt = 0, α = 90°, Δ_α = .22)."""
     if only is not None and "6.38" not in only:
         return []
-    spacings = list(np.linspace(-1.0, 0.22, 9))
-    rows = []
-    for d in tqdm(spacings, desc="Fig 6.38 Δ_t", disable=not progress, leave=False):
-        best = maximise(_config({**DRIVEN, "boundary.spacing_t": d}), "vibration.theta_deg", "mass_flow_t", 5.0, 89.0)
-        rows.append({"spacing_t": d, "theta_opt": best.value, "mass_flow_t": best.objective,
-                     "converged": best.converged, "evaluations": best.evaluations, "message": best.message})
-    theta = np.array([r["theta_opt"] if r["converged"] else np.nan for r in rows])
-    plot_sweep(np.array(spacings), {"optimum θ": theta}, "Δ_t", "θ of largest mass flow (deg)", out / "fig6_38.png",
-               "Fig 6.38: optimum θ vs Δ_t; φ = 0, ξnt = 0, α = 90°, Δ_α = .22")
-    atomic_write_json(out / "fig6_38.json", rows)
+    with made(log, "Fig 6.38") as written:
+        spacings = list(np.linspace(-1.0, 0.22, 9))
+        rows = []
+        for d in tqdm(spacings, desc="Fig 6.38 Δ_t", disable=not progress, leave=False):
+            best = maximise(_config({**DRIVEN, "boundary.spacing_t": d}), "vibration.theta_deg", "mass_flow_t",
+                            5.0, 89.0)
+            rows.append({"spacing_t": d, "theta_opt": best.value, "mass_flow_t": best.objective,
+                         "converged": best.converged, "evaluations": best.evaluations, "message": best.message})
+        theta = np.array([r["theta_opt"] if r["converged"] else np.nan for r in rows])
+        title = ("Fig 6.38: the θ of largest mass flow along t vs Δ_t\n"
+                 + case_title(_config(DRIVEN), vary=["boundary.spacing_t", "vibration.theta_deg"]))
+        plot_curves(np.array(spacings), [{"y": theta, "output": THETA_OPT, "label": "optimum θ", "marker": "o"}],
+                    field_label("boundary.spacing_t"), out / "fig6_38.png", title)
+        atomic_write_json(out / "fig6_38.json", rows)
+        written += [out / "fig6_38.png", out / "fig6_38.json"]
     return [f"6.38 Δ_t={r['spacing_t']:g}: {r['message']}" for r in rows if not r["converged"]]
 
 
