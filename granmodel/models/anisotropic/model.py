@@ -79,6 +79,7 @@ class AnisotropicFreeSurface(Model):
 
     @classmethod
     def structure_of(cls, problem) -> tuple:
+        """The truncation depth ζ_top: ``solver.truncation_depth``, at most INCLINED_TRUNCATION when Φ > 0."""
         opts = problem.solver
         depth = opts.truncation_depth if problem.bed.inclination_deg == 0.0 else min(opts.truncation_depth,
                                                                                      INCLINED_TRUNCATION)

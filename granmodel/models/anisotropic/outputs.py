@@ -148,6 +148,7 @@ class AnisotropicOutputs(Outputs):
 
     @property
     def coordinate_top(self) -> float:
+        """ζ of the top, ν = TOP_VOLUME_FRACTION (:meth:`top_zeta`)."""
         return self.top_zeta()
 
     def top_volume_fraction(self) -> float:

@@ -54,6 +54,7 @@ class IsotropicFreeSurface(Model):
 
     @classmethod
     def check_problem(cls, problem, closure_cls) -> None:
+        """The closure check of :class:`Model`, and a horizontal floor (Φ = 0): ModelMismatchError otherwise."""
         super().check_problem(problem, closure_cls)
         if problem.bed.inclination_deg != 0.0:
             raise ModelMismatchError(

@@ -37,6 +37,7 @@ class IsotropicOutputs(Outputs):
 
     @property
     def coordinate_top(self) -> float:
+        """PROFILE_TOP: heights are finite below the free surface x = 1."""
         return PROFILE_TOP
 
     def state(self, x):
