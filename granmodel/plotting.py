@@ -590,15 +590,23 @@ def plot_sweep_result(result, keys=None, path=None, si: bool | None = None, titl
 def plot_grid(grid, key: str, path=None, si: bool | None = None, title: str | None = None) -> Figure:
     """A map (pcolormesh and colour bar) of summary ``key`` over a two-field grid sweep: ``grid.paths``
     (two dotted fields: rows, columns), ``grid.axes`` (path → values), ``grid.array(key)`` (rows ×
-    columns, NaN where a point failed: drawn grey), ``grid.output(key)`` (the declared Output or None)
+    columns, NaN where a point failed: drawn grey; so are points whose ``grid.status_array()``, when
+    the grid has one, says not_converged or not_run), ``grid.output(key)`` (the declared Output or None)
     and ``grid.problem`` (the base Problem).  SI units as in :func:`plot_solution`, unless a swept
     field sets the scales (then dimensionless, or :class:`~granmodel.units.UnitsUnavailable` if
     ``si``)."""
-    p0, p1 = list(grid.paths)[:2]
+    paths = list(grid.paths)
+    if len(paths) != 2:
+        raise ValueError(f"a map needs a grid of two fields; this grid has {len(paths)}: {', '.join(paths)}")
+    p0, p1 = paths
     rows, cols = np.asarray(grid.axes[p0], float), np.asarray(grid.axes[p1], float)
     values = np.asarray(grid.array(key), float)
     if values.shape != (len(rows), len(cols)):
         raise ValueError(f"grid.array('{key}') has shape {values.shape}, expected {(len(rows), len(cols))}")
+    status = getattr(grid, "status_array", None)
+    if callable(status):  # an unconverged point keeps its last iterate's summary: not drawn either
+        values = np.where(np.isin(np.asarray(status(), dtype=object).astype(str), ["not_converged", "not_run"]),
+                          np.nan, values)
     out = grid.output(key) or Output(key, key, "1", key)
     problem = grid.problem
     scales = problem.scales() if problem is not None else None

@@ -32,6 +32,9 @@ TIME_LABEL = r"$t$ [$\sigma\sqrt{\pi}/(G\,T_0^{1/2})$]"
 NOTATION = "thesis notation: s = G T_0^½ t/(σ√π), τ = T/T_0, κ = K/T_0"
 SHEAR_NOTATION = "thesis notation: p_ij = P_ij/(ρ_p σ² u′²)"
 PRESSURE_SCALE = r" [$\rho_p\,\sigma^2 u'^2$]"
+SECOND_MOMENT_LABEL = r"$T$, $K_{ij}$ [$T_0$]"  # the relaxation of T and the components of K
+NU_LABEL = r"$\nu$"
+R_LABEL = r"$R = \sigma u'/T^{1/2}$"
 TITLES = {
     **{n: f"relaxation of T, K_11, K_22 = K_33 from K_11(0) = 3 T_0, e = {e:g}"
        for n, e in zip(("2.1", "2.2", "2.3", "2.4"), RESTITUTIONS_RELAX)},
@@ -120,7 +123,7 @@ def _relaxation_figures(out: Path, only) -> None:
 
 
 SHEAR_PANELS = {
-    "2.9": (r"$R = \sigma u'/T^{1/2}$", lambda s, p: s.R),
+    "2.9": (R_LABEL, lambda s, p: s.R),
     "2.10": (r"$P_{11}$" + PRESSURE_SCALE, lambda s, p: p["p11"]),
     "2.11": (r"$P_{22}$" + PRESSURE_SCALE, lambda s, p: p["p22"]),
     "2.12": (r"$P_{33}$" + PRESSURE_SCALE, lambda s, p: p["p33"]),
@@ -152,7 +155,7 @@ def _shear_figures(out: Path, only) -> list:
                 ax.plot(NU, y_exact, "-", color=f"C{i}", label=f"$e$ = {e:g}")
                 ax.plot(NU, y_series, "--", color=f"C{i}")
                 data[str(e)] = {"nu": NU.tolist(), "exact": y_exact, "series": y_series}
-            ax.set(xlabel=r"$\nu$", ylabel=ylabel)
+            ax.set(xlabel=NU_LABEL, ylabel=ylabel)
             if number in ("2.10", "2.11", "2.12", "2.13"):
                 ax.set_yscale("log")
             _legend(ax, "exact", "series (2.66)–(2.69)")
