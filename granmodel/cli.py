@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import traceback
 from importlib.resources import files
@@ -22,6 +23,7 @@ Errors are one line plus a hint; --debug shows the traceback."""
 
 SUMMARY_KEYS = ["T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "u_t", "u_tau", "converged"]
 ANISOTROPIC_KEYS = ["T_n_base", "T_t_base", "T_tau_base", "u_t_top", "u_tau_top", "mass_flow_t", "mass_flow_tau"]
+log = logging.getLogger("granmodel.cli")
 
 
 def _keys(summary) -> list:
@@ -30,9 +32,26 @@ def _keys(summary) -> list:
     return SUMMARY_KEYS[:-1] + extra + SUMMARY_KEYS[-1:]
 
 
+def _si_text(sol, key) -> str:
+    """'= 0.0835 m/s' for a summary key the problem can make dimensional, else ''."""
+    si = sol.summary_si().get(key)
+    if si is None or not np.isfinite(si.magnitude) or f"{si.units:~P}" in ("", "°"):
+        return ""
+    return f"   = {si.magnitude:.6g} {si.units:~P}"
+
+
 def _print_summary(sol) -> None:
+    scales = sol.scales
+    if scales is not None:
+        rho = f", ρ_p = {scales.density_kg_m3:g} kg/m³" if scales.density_kg_m3 else " (no density: no SI masses/flows)"
+        print(f"  dimensionless (σ, (σg)^½, σg) and SI (σ = {scales.diameter_m:g} m, g = {scales.gravity_m_s2:g} m/s²"
+              f"{rho}):")
+    else:
+        print("  dimensionless: lengths σ, velocities (σg)^½, temperatures σg (set particles.diameter_m for SI)")
     for key in _keys(sol.summary):
-        print(f"  {key:13s} {sol.summary[key]}")
+        value = sol.summary[key]
+        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"  {key:13s} {text:>12s}{_si_text(sol, key) if key != 'converged' else ''}")
     rep = sol.solver
     print(f"  solver: {rep.method}, {rep.iterations} iterations, residual {rep.residual:.2e}, "
           f"{rep.mesh_intervals}x{rep.degree} mesh, error estimate {rep.error_estimate}, {rep.wall_time_s:.3f} s")
@@ -67,17 +86,23 @@ def _exit_for(statuses) -> int:
     return EXIT_OK if all(s in ("converged", "compact") for s in statuses) else EXIT_FLAGGED
 
 
-def _solve_and_write(problem, json_out, plot_out, label) -> int:
-    from granmodel.plotting import plot_profiles
+def _solve_and_write(problem, json_out, plot_out, label, args=None) -> int:
     from granmodel.simulation import solve
 
+    log.info("solving (%s closure, %s boundary, %s vibration)", problem.closure.name, problem.boundary.kind,
+             problem.vibration.kind)
     sol = solve(problem)
     _print_summary(sol)
     if json_out:
         sol.to_json(json_out)
         print(f"  wrote {json_out}")
+    for option, writer in (("netcdf", sol.to_netcdf), ("csv", sol.to_csv)):
+        target = getattr(args, option, None) if args is not None else None
+        if target:
+            writer(target)
+            print(f"  wrote {target}")
     if plot_out:
-        plot_profiles([sol], [label], plot_out)
+        sol.plot(plot_out)
         print(f"  wrote {plot_out}")
     return _exit_for([sol.status])
 
@@ -94,7 +119,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    return _solve_and_write(_load(args.config), args.json, args.plot, Path(args.config).stem)
+    return _solve_and_write(_load(args.config), args.json, args.plot, Path(args.config).stem, args)
 
 
 MAX_VALUES = 10_000  # values of one --values / --nu option
@@ -220,14 +245,67 @@ def _packing_limit() -> float:
     return float(LunSavage().packing_limit)
 
 
-def cmd_sweep(args) -> int:
-    from granmodel.plotting import plot_sweep
-    from granmodel.studies.sweep import sweep
+def _write_study(result, args) -> None:
+    """--json / --csv / --netcdf / --plot of a sweep or grid."""
+    for option, writer in (("json", result.to_json), ("csv", getattr(result, "to_csv", None)),
+                           ("netcdf", lambda path: _write_netcdf(result, path))):
+        target = getattr(args, option, None)
+        if target and writer is not None:
+            writer(target)
+            total = len(result.values) if hasattr(result, "values") else len(result.points)
+            print(f"wrote {target} ({len(result.solutions)} of {total} points)")
+    if args.plot and result.solutions:
+        if hasattr(result, "array"):
+            if len(result.paths) != 2:
+                raise ValueError(f"--plot of a grid draws a map of two fields; this grid has {len(result.paths)}")
+            result.plot(args.plot_key, path=args.plot)
+        else:
+            result.plot(path=args.plot)
+        print(f"wrote {args.plot}")
 
-    result = sweep(_load(args.config), args.field, _parse_values(args.values), progress=not args.quiet)
+
+def _write_netcdf(result, path) -> None:
+    from granmodel.io import atomic_write_bytes
+
+    atomic_write_bytes(path, bytes(result.to_xarray().to_netcdf(engine="scipy")))
+
+
+def cmd_sweep(args) -> int:
+    from granmodel.studies.sweep import grid_sweep, sweep
+
+    fields, values = args.field, args.values
+    if len(fields) != len(values):
+        raise ValueError(f"sweep: {len(fields)} --field and {len(values)} --values; give one --values per --field")
+    problem = _load(args.config)
+    if len(fields) == 1:
+        return _sweep_one(problem, fields[0], _parse_values(values[0]), args, sweep)
+    axes = {f: _parse_values(v) for f, v in zip(fields, values)}
+    if len(set(axes)) != len(axes):
+        raise ValueError(f"sweep: a field is given twice: {fields}")
+    result = grid_sweep(problem, axes, progress=not args.quiet)
+    table = result.to_dataframe()
+    keys = [k for k in _keys(table) if k in table and k != "converged"]
+    print(table[keys + ["status"]].to_string(float_format=lambda x: f"{x:.6g}"))
+    _write_study(result, args)
+    return _study_exit(result, " × ".join(fields))
+
+
+def _study_exit(result, what) -> int:
+    if result.interrupted:
+        print(f"interrupted: {result.stopped}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if result.failures:
+        print(f"failed points of {what}: {result.failures}", file=sys.stderr)
+    if result.flagged:
+        print(f"flagged points of {what} (a model limit exceeded): {result.flagged}", file=sys.stderr)
+    return _exit_for(result.statuses)
+
+
+def _sweep_one(problem, field, values, args, sweep) -> int:
+    result = sweep(problem, field, values, progress=not args.quiet)
     table = result.table()
     keys = [k for k in _keys(table) if k in table and k != "converged"]
-    print(" ".join(f"{k:>12s}" for k in [args.field] + keys + ["status"]))
+    print(" ".join(f"{k:>12s}" for k in [field] + keys + ["status"]))
     for i, v in enumerate(result.done):
         row = [v] + [table[k][i] for k in keys]
         print(" ".join(f"{x:12.6g}" for x in row), table["status"][i])
@@ -235,30 +313,65 @@ def cmd_sweep(args) -> int:
         if s.status in ("not_converged", "flagged"):
             why = s.solver.message if s.summary.get("state") == "failed" else "; ".join(
                 (s.limit_notes or [f for f in s.flags if f.startswith("not converged")]) or [s.solver.message])
-            print(f"  {args.field} = {v:g}: {s.status}: {why}", file=sys.stderr)
-    if args.json:
-        from granmodel.io import atomic_write_json
+            print(f"  {field} = {v:g}: {s.status}: {why}", file=sys.stderr)
+    _write_study(result, args)
+    return _study_exit(result, field)
 
-        atomic_write_json(args.json, result.to_dict())
-        print(f"wrote {args.json} ({len(result.solutions)} of {len(result.values)} points)")
-    if args.plot and result.solutions:
-        curves = {k: np.where(table["converged"], table[k], np.nan) for k in ("T_sqrt_base", "nu_base", "beta")
-                  if k in table}
-        plot_sweep(table[args.field], curves, args.field, "value", args.plot)
-        print(f"wrote {args.plot}")
-    if result.interrupted:
-        print(f"interrupted: {result.stopped}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    if result.failures:
-        print(f"failed points: {result.failures}", file=sys.stderr)
-    if result.flagged:
-        print(f"flagged points (a model limit exceeded): {result.flagged}", file=sys.stderr)
-    return _exit_for(result.statuses)
+
+def cmd_rerun(args) -> int:
+    """Re-run a sweep or grid from its JSON and report the largest change of any summary value."""
+    from granmodel.io import read_result
+    from granmodel.studies.sweep import GridResult, SweepResult
+
+    data = read_result(args.result)
+    kinds = {"sweep": SweepResult, "grid": GridResult}
+    if data["kind"] not in kinds:
+        raise ValueError(f"{args.result}: a '{data['kind']}' result; rerun takes a sweep or grid JSON")
+    before = kinds[data["kind"]].from_dict(data)
+    after = before.rerun(progress=not args.quiet)
+    a, b = before.to_dataframe(), after.to_dataframe()
+    numeric = [c for c in a.columns if c in b.columns and a[c].dtype.kind == "f"]
+    scale = np.maximum(np.abs(a[numeric].to_numpy()), 1e-12)
+    change = np.abs(a[numeric].to_numpy() - b[numeric].to_numpy()) / scale
+    worst = float(np.nanmax(change)) if change.size else 0.0
+    same_status = list(a["status"]) == list(b["status"])
+    print(f"re-ran {len(after.solutions)} points of {args.result}: largest relative change {worst:.3g} "
+          f"(summary values above 1e-12), statuses {'unchanged' if same_status else 'CHANGED'}")
+    if args.json:
+        after.to_json(args.json)
+        print(f"wrote {args.json}")
+    return EXIT_OK if same_status and worst <= args.tolerance else EXIT_FLAGGED
+
+
+def cmd_quantities(args) -> int:
+    """The table of every input field and every output of the registered models, with scales and SI units."""
+    from granmodel import registry
+    from granmodel.parameters.schema import input_fields
+    from granmodel.units import si_unit
+
+    if args.inputs or not args.model:
+        print("inputs (config path, description):")
+        for path, description in input_fields():
+            print(f"  {path:34s} {description}")
+    names = [args.model] if args.model else list(registry.models)
+    for name in names:
+        model = registry.models[name]
+        for title, outputs in (("summary", model.summary_outputs), ("profiles", model.profile_outputs)):
+            print(f"{name} {title} (key, scale, SI unit, long name):")
+            for o in outputs:
+                print(f"  {o.name:20s} {o.scale:16s} {si_unit(o.scale) or '-':10s} {o.long_name}")
+    return EXIT_OK
 
 
 def cmd_figures(args) -> int:
     from granmodel.figures import make_figures
 
+    if args.list:
+        from granmodel.figures import figure_list
+
+        for number, title in figure_list():
+            print(f"  {number:6s} {title}")
+        return EXIT_OK
     only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only is not None else None
     failures = make_figures(Path(args.out), only=only, progress=not args.quiet)
     return EXIT_FLAGGED if failures else EXIT_OK
@@ -275,9 +388,9 @@ def cmd_relax(args) -> int:
     print(f"e = {r.e:g}: τ(s_end) = {r.tau[-1]:.6g} (closed form {r.tau_closed[-1]:.6g}); "
           f"κ(s_end) diagonal {np.round(np.diag(r.kappa[-1]), 6).tolist()}")
     if args.json:
-        from granmodel.io import atomic_write_json
+        from granmodel.io import atomic_write_json, envelope
 
-        atomic_write_json(args.json, r.to_dict())
+        atomic_write_json(args.json, envelope("relaxation", r.to_dict()))
     if args.plot:
         from granmodel.plotting import plot_sweep
 
@@ -303,9 +416,9 @@ def cmd_shear(args) -> int:
         print(f"{s.nu:8.4f} {s.R:10.6f} {s.k12:10.6f} {s.xi:10.6f} {s.eta:10.6f} "
               f"{p['p11'] / p['p22']:10.6f} {p['p33'] / p['p22']:10.6f} {s.converged}")
     if args.json:
-        from granmodel.io import atomic_write_json
+        from granmodel.io import atomic_write_json, envelope
 
-        atomic_write_json(args.json, rows)
+        atomic_write_json(args.json, envelope("shear", {"restitution": args.restitution, "points": rows}))
     if args.plot:
         from granmodel.plotting import plot_sweep
 
@@ -335,9 +448,10 @@ def cmd_validate(args) -> int:
     failed = [r for r in reports if not r.passed]
     print(f"{len(reports) - len(failed)} passed, {len(failed)} failed")
     if args.json:
-        from granmodel.io import atomic_write_json
+        from granmodel.io import atomic_write_json, envelope
 
-        atomic_write_json(args.json, [r.to_dict() for r in reports])
+        atomic_write_json(args.json, envelope("validation", {"seed": args.seed, "examples": args.examples,
+                                                             "reports": [r.to_dict() for r in reports]}))
     return 1 if failed else 0
 
 
@@ -418,18 +532,47 @@ def _classify(exc: BaseException) -> tuple:
     return EXIT_INPUT, f"internal error: {name}: {exc}", "rerun with --debug and report the traceback"
 
 
+def _configure_logging(args) -> None:
+    """granmodel's log on stderr: INFO (progress, what was written) by default, warnings only with
+    --quiet, DEBUG with --verbose (-vv: also the libraries below)."""
+    verbose, quiet = getattr(args, "verbose", 0) or 0, getattr(args, "quiet", False)
+    level = logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO
+    logger = logging.getLogger("granmodel")
+    for handler in list(logger.handlers):
+        if getattr(handler, "granmodel_cli", False):
+            logger.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s" if verbose else "%(message)s"))
+    handler.granmodel_cli = True
+    logger.addHandler(handler)
+    logger.setLevel(level)
+    logger.propagate = verbose >= 2
+
+
+def _common_options(parser, top: bool = False) -> None:
+    """--debug, --verbose, --quiet, --version: on the top level and on every command."""
+    from granmodel.version import __version__
+
+    default = False if top else argparse.SUPPRESS
+    parser.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
+    parser.add_argument("-v", "--verbose", action="count", default=0 if top else argparse.SUPPRESS,
+                        help="more log output (-v: each solve and point; -vv: libraries too)")
+    parser.add_argument("-q", "--quiet", action="store_true", default=default,
+                        help="warnings and errors only, no progress bars")
+    parser.add_argument("--version", action="version", version=f"granmodel {__version__}")
+
+
 def main(argv=None) -> int:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                        help="show the traceback of an error")
+    _common_options(common)
     parser = _Parser(prog="granmodel", description=__doc__, epilog=EXIT_CODES,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--debug", action="store_true", default=False, help="show the traceback of an error")
+    _common_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_parser = sub.add_parser
 
-    def add_parser(name, **kwargs):  # every command: the shared --debug, the exit codes in its help
-        return _add_parser(name, parents=[common], epilog=EXIT_CODES,
+    def add_parser(name, **kwargs):  # every command: the shared options, the exit codes in its help
+        return _add_parser(name, parents=[common], epilog=EXIT_CODES, conflict_handler="resolve",
                            formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
 
     sub.add_parser = add_parser
@@ -438,22 +581,34 @@ def main(argv=None) -> int:
     p.set_defaults(func=cmd_demo)
     p = sub.add_parser("solve", help="solve a YAML/JSON/TOML problem")
     p.add_argument("config")
-    p.add_argument("--json")
-    p.add_argument("--plot")
+    p.add_argument("--json", help="the solution as JSON (granmodel's result format; Solution.from_json reads it)")
+    p.add_argument("--netcdf", help="the profiles and summary as NetCDF (Solution.from_netcdf reads it)")
+    p.add_argument("--csv", help="the profiles as CSV (units in the header line)")
+    p.add_argument("--plot", help="PNG of the profiles (velocity and component temperatures where present)")
     p.set_defaults(func=cmd_solve)
-    p = sub.add_parser("sweep", help="sweep one field, e.g. --field vibration.theta_deg --values 0:90:19")
+    p = sub.add_parser("sweep", help="sweep one field, or a grid of several: --field vibration.theta_deg "
+                       "--values 0:90:19 [--field vibration.phase_nt_deg --values 0:180:7]")
     p.add_argument("config")
-    p.add_argument("--field", required=True)
-    p.add_argument("--values", required=True, type=_values_option("--values"),
-                   help="start:stop:count (count >= 1) or comma-separated list of finite numbers")
-    p.add_argument("--json")
-    p.add_argument("--plot")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--field", required=True, action="append", help="dotted field path; repeat for a grid")
+    p.add_argument("--values", required=True, action="append", type=_values_option("--values"),
+                   help="start:stop:count (count >= 1) or comma-separated list of finite numbers; one per --field")
+    p.add_argument("--json", help="the sweep as JSON (every point's summary, flags and solver report; "
+                   "'granmodel rerun' repeats it)")
+    p.add_argument("--csv", help="the table as CSV")
+    p.add_argument("--netcdf", help="the table as NetCDF (xarray)")
+    p.add_argument("--plot", help="PNG: one panel per quantity (a map for a two-field grid)")
+    p.add_argument("--plot-key", default="T_sqrt_base", help="summary key of a grid map (default T_sqrt_base)")
     p.set_defaults(func=cmd_sweep)
-    p = sub.add_parser("figures", help="reproduce the thesis figures of Chapters 2 and 5")
+    p = sub.add_parser("rerun", help="re-run a sweep or grid from its JSON and compare")
+    p.add_argument("result", help="JSON written by 'granmodel sweep --json'")
+    p.add_argument("--json", help="write the re-run as JSON")
+    p.add_argument("--tolerance", type=_number_option("--tolerance", 0.0, 1.0, what="a relative tolerance"),
+                   default=1e-6, help="largest relative change accepted (default 1e-6; exit 2 above it)")
+    p.set_defaults(func=cmd_rerun)
+    p = sub.add_parser("figures", help="reproduce the thesis figures of Chapters 2, 5 and 6")
     p.add_argument("--out", default="figures")
     p.add_argument("--only", help="comma-separated figure numbers, e.g. 2.9,5.1,5.8")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--list", action="store_true", help="list the figure numbers and titles and exit")
     p.set_defaults(func=cmd_figures)
     p = sub.add_parser("relax", help="relaxation of a homogeneous anisotropic state (Section 2.4)")
     p.add_argument("--restitution", required=True, help="e, 0 <= e <= 1",
@@ -485,11 +640,14 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=_number_option("--seed", 0, 2**32 - 1, integer=True, what="the seed"), default=0,
                    help="random seed of the checks, 0..2**32-1")
     p.add_argument("--json")
-    p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
     sub.add_parser("list", help="registered models, closures, boundaries, radial distributions").set_defaults(
         func=cmd_list)
     sub.add_parser("schema", help="JSON schema of a problem config").set_defaults(func=cmd_schema)
+    p = sub.add_parser("quantities", help="every input field and every output (symbol, scale, SI unit) of the models")
+    p.add_argument("--model", help="one registered model (default: all)")
+    p.add_argument("--inputs", action="store_true", help="also the inputs when --model is given")
+    p.set_defaults(func=cmd_quantities)
     from granmodel.dem.cli import add_commands as add_dem_commands  # dem, compare (LAMMPS only when run)
 
     add_dem_commands(sub)
@@ -497,6 +655,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (1, printed by _Parser.error)
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT
+    _configure_logging(args)
     interrupts = _Interrupts()
     try:
         with interrupts:

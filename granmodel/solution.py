@@ -13,6 +13,7 @@ from functools import cached_property
 import numpy as np
 
 from granmodel.io import (
+    NON_FINITE_NOTE,
     atomic_write_bytes,
     atomic_write_json,
     atomic_write_text,
@@ -248,7 +249,8 @@ class Solution:
                    else "values without a finite limit")
             flags.append(f"{NON_FINITE_FLAG} {', '.join(collapse(paths))} written as null ({why})")
         data["flags"] = flags
-        data["non_finite"] = collapse(paths)
+        if paths:
+            data["non_finite"] = {"note": NON_FINITE_NOTE, "where": collapse(paths)}
         data["scales"] = {"summary": {o.name: o.scale for o in self.summary_outputs},
                           "profiles": {o.name: o.scale for o in self.profile_outputs}}
         si = {}
@@ -274,7 +276,7 @@ class Solution:
         from granmodel.parameters.problem import Problem
 
         problem = Problem.model_validate(data["problem"])
-        non_finite = set(data.get("non_finite", []))
+        non_finite = set((data.get("non_finite") or {}).get("where", []))
         summary = {k: (float("nan") if v is None else v) for k, v in data["summary"].items()}
         profiles = {k: np.asarray(v, dtype=float) for k, v in data.get("profiles", {}).items()}
         solver = dict(data["solver"])
@@ -375,7 +377,7 @@ class Solution:
             summary = {k[len("summary_"):]: float(ds[k].values) for k in ds.data_vars if k.startswith("summary_")}
         summary.update(json.loads(attrs["summary_text"]))
         solver = json.loads(attrs["solver"])
-        non_finite = [f"solver.{k}" for k in ("residual", "error_estimate") if solver.get(k) is None]
+        non_finite = {"where": [f"solver.{k}" for k in ("residual", "error_estimate") if solver.get(k) is None]}
         data = {"model": attrs["model"], "summary": {**summary, "converged": bool(attrs["converged"])},
                 "profiles": profiles, "problem": json.loads(attrs["problem"]), "solver": solver,
                 "flags": json.loads(attrs["flags"]), "non_finite": non_finite}

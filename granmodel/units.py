@@ -210,11 +210,20 @@ def dimensional(value, unit: str, field: str = "") -> float:
             raise ValueError(f"{what}expects a {_dimension_name(expected)}: a number in {expected:~P} or a "
                              f"quantity such as {example or unit}; cannot read '{value}' ({exc})") from None
     if isinstance(value, pint.Quantity):
+        if unit == "Hz" and any(name in ANGLE_UNITS for name, _ in value.unit_items()):
+            # pint counts an angle as dimensionless (1 rpm = 2π/60 s⁻¹): an angular rate (rpm, rad/s, cycle/s) is
+            # read as cycles per time, so that '2400 rpm' and '251.33 rad/s' are the cyclic frequency 40 Hz
+            return float(value.to("turn/s").magnitude)
         if value.dimensionality != expected.dimensionality:
             raise ValueError(f"{what}expects a {_dimension_name(expected)} (a number in {expected:~P} or a quantity "
                              f"such as {example or unit}), got '{value:~P}' (a {_dimension_name(value.units)})")
         return float(value.to(expected).magnitude)
     return value
+
+
+#: pint's angle units (dimensionless in pint): in a frequency they mean an angular rate (see dimensional).
+ANGLE_UNITS = frozenset({"radian", "degree", "turn", "revolutions_per_minute", "revolutions_per_second",
+                         "arcminute", "arcsecond", "gradian", "milliradian", "microradian"})
 
 
 def _dimension_name(unit) -> str:
@@ -239,3 +248,21 @@ LAYER_MASS_HOLDUP = math.pi / 6.0
 def mass_holdup_from_layers(layers: float) -> float:
     """m_t (σ) of ``layers`` particle layers, F = N σ²/A (particles per σ² of floor): m_t = F π/6."""
     return layers * LAYER_MASS_HOLDUP
+
+
+def _mathtext_scale(scale: str) -> str:
+    """A scale string in mathtext: (σg)^½ → $(\\sigma g)^{1/2}$."""
+    text = scale.replace("ρ_p", r"\rho_p ").replace("σ", r"\sigma ").replace("^½", "^{1/2}")
+    text = re.sub(r"\s+", " ", text).replace(" )", ")").replace(" /", "/").replace(" ^", "^").strip()
+    return f"${text}$"
+
+
+def axis_label(output, si: bool = False) -> str:
+    """'symbol [unit]' for a plot axis of ``output`` (an :class:`~granmodel.models.base.Output`): the SI
+    unit if ``si``, else the dimensionless scale (e.g. '$u_t$ [$(\\sigma g)^{1/2}$]', '$u_t$ [m/s]')."""
+    symbol = output.symbol or output.name
+    if output.scale.strip() == DEGREE:
+        return f"{symbol} [°]"
+    if not any(parse_scale(output.scale).values()):
+        return symbol
+    return f"{symbol} [{si_unit(output.scale) if si else _mathtext_scale(output.scale)}]"

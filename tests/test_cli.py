@@ -69,7 +69,7 @@ def test_relax_and_shear_commands(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["tau"][0] == 1.0 and data["tau"][-1] < 1.0
     assert main(["shear", "--restitution", "0.8", "--nu", "0.1,0.3", "--json", str(tmp_path / "s.json")]) == 0
-    rows = json.loads((tmp_path / "s.json").read_text())
+    rows = json.loads((tmp_path / "s.json").read_text())["points"]
     assert rows[1]["R"] > rows[0]["R"] and all(r["converged"] for r in rows)
     assert main(["relax", "--restitution", "0.8", "--kappa0", "1,1,2,0,0,0"]) == 1  # trace ≠ 3
     assert "tr/3 = 1" in capsys.readouterr().err

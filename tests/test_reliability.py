@@ -395,7 +395,7 @@ def test_a_point_that_raises_becomes_a_failed_point_and_the_sweep_goes_on():
     data = strict_loads(gio.dumps_strict(result.to_dict()))
     assert data["table"]["T_sqrt_base"][1] is None and "table.T_sqrt_base" in data["non_finite"]["where"]
     assert data["table"]["converged"] == [True, False, True]
-    assert data["points"][1]["status"] == "not_converged" and "no steady state" in data["points"][1]["message"]
+    assert data["points"][1]["status"] == "not_converged" and "no steady state" in data["points"][1]["solver"]["message"]
 
 
 def test_a_raising_model_and_stop_on_error(monkeypatch):

@@ -47,7 +47,7 @@ def test_validate_command_reports_and_writes_json(tmp_path, capsys):
     out = tmp_path / "v.json"
     assert main(["validate", "--closures", "isotropic", "--boundaries", "square", "--examples", "5",
                  "--quiet", "--json", str(out)]) == 0
-    reports = json.loads(out.read_text())
+    reports = json.loads(out.read_text())["reports"]
     assert [(r["kind"], r["plugin"]) for r in reports] == [("closure", "isotropic"), ("boundary", "square")]
     assert all(r["passed"] and r["verdict"] == "PASSED" and not r["skipped"] for r in reports)
     assert all(res["status"] == "passed" for r in reports for res in r["results"])
@@ -94,7 +94,7 @@ def test_validate_runs_on_the_installed_package_without_test_extras(tmp_path):
                           cwd=tmp_path, env=_plain_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "2 passed, 0 failed" in proc.stdout
-    assert all(r["passed"] for r in json.loads(out.read_text()))
+    assert all(r["passed"] for r in json.loads(out.read_text())["reports"])
 
 
 def test_installed_console_script_runs_validate(tmp_path):

@@ -39,7 +39,7 @@ class FlatParameters(BoundaryParameters):
 
     model_config = _INPUT_CONFIG
 
-    kind: Literal["flat"] = "flat"
+    kind: Literal["flat"] = Field("flat", description="a flat, bumpless floor")
 
 
 class FlatWall(Boundary):
@@ -132,7 +132,7 @@ def _array_rule(spacing_t, spacing_alpha, angle_deg, size_ratio, quadrature: Qua
 class SquareParameters(_BumpyParameters):
     """Square array: α = 90°, Δ_t = Δ_α (Section 3.1)."""
 
-    kind: Literal["square"] = "square"
+    kind: Literal["square"] = Field("square", description="a square array of hemispherical bumps (α = 90°)")
     angle_deg: Real = Field(90.0, description="must be 90 for a square array")
     spacing_alpha: Real | None = Field(None, description="must equal spacing_t if given")
     spacing_t: Real = Field(ge=-1.0, le=MAX_SPACING, description="Δ = s/d, gap between bumps over bump diameter")
@@ -186,7 +186,7 @@ class SkewParameters(_BumpyParameters):
     α = 0 is admitted as the limit α → 0 with Δ_t = Δ_α (ridges along τ).
     """
 
-    kind: Literal["skew"] = "skew"
+    kind: Literal["skew"] = Field("skew", description="a general (skew) array of hemispherical bumps at angle α")
     angle_deg: Real = Field(ge=0.0, le=90.0, description="array angle α in degrees, 0 <= α <= 90")
     spacing_alpha: Real = Field(ge=-1.0, le=MAX_SPACING, description="Δ_α = s_α/d >= -1")
     spacing_t: Real = Field(ge=-1.0, le=MAX_SPACING, description="Δ_t = s_t/d >= -1")

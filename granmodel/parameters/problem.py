@@ -94,7 +94,7 @@ class SolverOptions(InputModel):
     degree: Integer = Field(5, ge=2, le=9, description="Gauss–Legendre collocation points per interval")
     mesh_grading: Real = Field(2.0, ge=1.0, le=8.0, description="nodes x = 1 − (1 − s)^g refine toward the top")
     tolerance: Real = Field(1e-10, gt=0.0, lt=1e-3, description="max-norm of the scaled residual")
-    max_iterations: Integer = Field(80, ge=1, le=1000)
+    max_iterations: Integer = Field(80, ge=1, le=1000, description="Newton iterations at most, per mesh")
     error_estimate: StrictBool = Field(True, description="also solve on a mesh of half the intervals and compare")
     target_error: Real = Field(1e-6, gt=0.0, lt=1.0, description=(
         "refine (double the intervals) while the estimate exceeds"))

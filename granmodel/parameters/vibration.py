@@ -41,7 +41,7 @@ class StatisticalVibration(InputModel):
     one frequency, β_ij = V_i V_j cos ξ_ij (5.8) with ξ_tτ = ξ_nτ − ξ_nt.
     """
 
-    kind: Literal["statistical"] = "statistical"
+    kind: Literal["statistical"] = Field("statistical", description="β from E, θ, φ and phases (4.53)–(4.55), (5.8)")
     energy: Real = Field(ge=0.0, le=MAX_ENERGY, description="E = V²/(σg), V² = tr(B)/3")
     theta_deg: Real = Field(ge=0.0, le=90.0, description="θ: 0 normal, 90 tangential (4.53)")
     phi_deg: Real = Field(0.0, ge=0.0, le=90.0, description="φ: 0 along t, 90 along τ (4.54)")
@@ -68,7 +68,7 @@ class HarmonicVibration(InputModel):
     Frequencies and amplitudes are numbers in Hz and m, or quantities such as '40 Hz', '0.5 mm'.
     """
 
-    kind: Literal["harmonic"] = "harmonic"
+    kind: Literal["harmonic"] = Field("harmonic", description="β from a sinusoidal floor motion (4.51), (4.52)")
     frequency_hz: Dimensional("Hz") = Field(gt=0.0, le=1e6, description="ω/2π in Hz (or '40 Hz'), at most 1 MHz")
     amplitude_n_m: Dimensional("m") = Field(0.0, ge=0.0, le=1.0, description=(
         "A_n, normal amplitude in m (or '0.5 mm'), at most 1 m"))
@@ -101,7 +101,7 @@ class HarmonicVibration(InputModel):
 class TensorVibration(InputModel):
     """β = B/(σg) given directly as a symmetric positive semi-definite 3×3 matrix in (t, τ, n)."""
 
-    kind: Literal["tensor"] = "tensor"
+    kind: Literal["tensor"] = Field("tensor", description="β = B/(σg) given as a 3×3 matrix")
     beta_matrix: list[list[Real]] = Field(alias="beta", description=(
         f"3×3, rows/columns (t, τ, n); symmetric positive semi-definite, tr/3 <= {MAX_ENERGY:g}"))
 

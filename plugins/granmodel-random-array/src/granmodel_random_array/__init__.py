@@ -22,7 +22,7 @@ from granmodel.geometry.quadrature import CollisionRule
 class RandomArrayParameters(BoundaryParameters):
     """Random array: mean gap Δ between bumps, size ratio r = σ/d, wall restitution e_w."""
 
-    kind: Literal["random_array"] = "random_array"
+    kind: Literal["random_array"] = Field("random_array", description="bumps at random positions (a plugin example)")
     size_ratio: float = Field(1.0, gt=0.0, description="r = σ/d")
     mean_spacing: float = Field(ge=-1.0, le=2.0, description="mean gap Δ = s/d between neighbouring bumps")
 
