@@ -396,7 +396,10 @@ def cmd_relax(args) -> int:
 
         curves = {"τ": r.tau, "κ11": r.kappa[:, 0, 0], "κ22": r.kappa[:, 1, 1], "κ33": r.kappa[:, 2, 2],
                   "κ12": r.kappa[:, 0, 1], "τ (2.57)": r.tau_closed}
-        plot_sweep(r.s, curves, "s", "κ", args.plot, f"relaxation, e = {r.e:g}", {"τ (2.57)": "--"})
+        from granmodel.figures.chapter2 import NOTATION, SECOND_MOMENT_LABEL, TIME_LABEL
+
+        plot_sweep(r.s, curves, TIME_LABEL, SECOND_MOMENT_LABEL, args.plot, f"relaxation, e = {r.e:g}; {NOTATION}",
+                   {"τ (2.57)": "--"})
     return 0
 
 
@@ -422,7 +425,9 @@ def cmd_shear(args) -> int:
     if args.plot:
         from granmodel.plotting import plot_sweep
 
-        plot_sweep(np.array(nus), {"R": np.array([r["R"] for r in rows])}, "ν", "R", args.plot,
+        from granmodel.figures.chapter2 import NU_LABEL, R_LABEL
+
+        plot_sweep(np.array(nus), {"R": np.array([r["R"] for r in rows])}, NU_LABEL, R_LABEL, args.plot,
                    f"homogeneous shear, e = {args.restitution:g}")
     return 0 if all(s.converged for s in states) else 2
 
