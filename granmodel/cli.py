@@ -423,9 +423,8 @@ def cmd_shear(args) -> int:
 
         atomic_write_json(args.json, envelope("shear", {"restitution": args.restitution, "points": rows}))
     if args.plot:
-        from granmodel.plotting import plot_sweep
-
         from granmodel.figures.chapter2 import NU_LABEL, R_LABEL
+        from granmodel.plotting import plot_sweep
 
         plot_sweep(np.array(nus), {"R": np.array([r["R"] for r in rows])}, NU_LABEL, R_LABEL, args.plot,
                    f"homogeneous shear, e = {args.restitution:g}")
@@ -433,7 +432,7 @@ def cmd_shear(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     from granmodel import registry
     from granmodel.testing import check_boundary, check_closure, check_model

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import ValidationError
-from tqdm.auto import tqdm
+from tqdm import tqdm  # the terminal bar: tqdm.auto warns in a notebook kernel without ipywidgets
 
 from granmodel import registry
 from granmodel.errors import GranmodelError, InputError
