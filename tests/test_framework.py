@@ -194,6 +194,10 @@ def test_no_import_cycles():
     assert not inside, f"imported by granmodel/__init__ and importing it back (a cycle): {inside}"
 
 
+#: Documented public functions of the standard library whose names start with an underscore.
+STDLIB_UNDERSCORE_API = {("os", "_exit")}
+
+
 def test_no_private_attribute_used_across_modules():
     """Attributes starting with one underscore are read only on self/cls (or the module's own names)."""
     offenders = []
@@ -203,7 +207,8 @@ def test_no_private_attribute_used_across_modules():
         for node in ast.walk(tree):
             if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
                 base = node.value
-                if isinstance(base, ast.Name) and (base.id in ("self", "cls") or base.id in own):
+                if isinstance(base, ast.Name) and (base.id in ("self", "cls") or base.id in own
+                                                   or (base.id, node.attr) in STDLIB_UNDERSCORE_API):
                     continue
                 offenders.append(f"{m}:{node.lineno} .{node.attr}")
     assert not offenders, offenders
