@@ -174,9 +174,6 @@ def test_every_plot_of_solve_sweep_grid_and_demo_is_labelled_with_units(tmp_path
     assert grid_fig.axes[0].get_xlabel() == "$E$" and grid_fig.axes[0].get_ylabel() == r"$\theta$ [°]"
 
 
-@pytest.mark.xfail(strict=True, reason="granmodel/cli.py relax/shear still pass the labels 's', 'κ' / 'ν', 'R' to "
-                   "plot_sweep; granmodel.figures.chapter2 has labelled ones (TIME_LABEL, SECOND_MOMENT_LABEL, "
-                   "NU_LABEL, R_LABEL): remove this mark when the CLI uses them")
 def test_relax_and_shear_plots_are_labelled(tmp_path, caught):
     assert main(["relax", "--restitution", "0.8", "--plot", str(tmp_path / "relax.png")]) == 0
     assert main(["shear", "--restitution", "0.8", "--nu", "0.1,0.3", "--plot", str(tmp_path / "shear.png")]) == 0
