@@ -176,10 +176,15 @@ class Solution:
         return self._evaluator().warm_start_fields(np.asarray(coordinate, float))
 
     # --- declared outputs and physical units -------------------------------------------------------
-    def output(self, key: str):
-        """The declared :class:`~granmodel.models.base.Output` (long name, scale, symbol) of a summary or
-        profile key; KeyError naming the declared keys otherwise."""
-        for out in tuple(self.summary_outputs) + tuple(self.profile_outputs):
+    def output(self, key: str, where: str = "auto"):
+        """The declared :class:`~granmodel.models.base.Output` (long name, scale, symbol) of a summary
+        (``where="summary"``) or profile (``where="profile"``) key; "auto" looks in the summary first
+        (u_t, u_tau are both: the floor value and the profile).  KeyError naming the declared keys otherwise."""
+        if where not in ("auto", "summary", "profile"):
+            raise ValueError(f"where must be 'auto', 'summary' or 'profile', got {where!r}")
+        places = {"auto": tuple(self.summary_outputs) + tuple(self.profile_outputs),
+                  "summary": tuple(self.summary_outputs), "profile": tuple(self.profile_outputs)}[where]
+        for out in places:
             if out.name == key:
                 return out
         declared = [o.name for o in tuple(self.summary_outputs) + tuple(self.profile_outputs)]
