@@ -105,17 +105,16 @@ def compare(problem: Problem, result: dict) -> dict:
 
 
 def _plot(comparison: dict, result: dict, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: the user's backend is left alone
 
     from granmodel.io import atomic_savefig
 
     prof = result["profiles"]
     z = [x for x in prof["z"]]
-    fields = (("nu", "ν"), ("T", "T"), ("T_n", "T_n"), ("T_t", "T_t"))
-    fig, axes = plt.subplots(1, len(fields), figsize=(4 * len(fields), 4), sharey=True)
+    fields = (("nu", r"$\nu$"), ("T", r"$T$ [$\sigma g$]"), ("T_n", r"$T_n$ [$\sigma g$]"),
+              ("T_t", r"$T_t$ [$\sigma g$]"))
+    fig = Figure(figsize=(4 * len(fields), 4))
+    axes = fig.subplots(1, len(fields), sharey=True)
     for ax, (key, label) in zip(axes, fields):
         vals, errs = prof.get(key), prof.get(key + "_err")
         if vals:
@@ -129,11 +128,10 @@ def _plot(comparison: dict, result: dict, path) -> None:
                 ax.plot(p[key], p["z"], label=closure, color=COLORS.get(closure))
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("z (σ, above the bump crowns)")
+    axes[0].set_ylabel(r"$z$ [$\sigma$] (above the bump crowns)")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     atomic_savefig(fig, path, dpi=110)
-    plt.close(fig)
 
 
 def cmd_compare(args) -> int:
