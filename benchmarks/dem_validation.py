@@ -1,6 +1,7 @@
 """Slow DEM validation (issue 13): LAMMPS runs of the Fig 5.1 bed against the kinetic theory.
 
-    python benchmarks/dem_validation.py                 # every case, serial, one run at a time (~1.5 h)
+    python benchmarks/dem_validation.py                 # every case, serial, one run at a time (~1.5-2 h)
+    python benchmarks/dem_validation.py --extra         # and the ξ_nt = 0 frequency series
     python benchmarks/dem_validation.py --only theta0_E4_f5 --only theta0_E1_f5
     python benchmarks/dem_validation.py --list
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -49,6 +51,11 @@ CASES = [
     ("theta0_E4_f3", "θ = 0, E = 4, frequency 3 (A_n × 5/3)", {}, {"frequency": 3.0}),
     ("theta0_E4_f8", "θ = 0, E = 4, frequency 8 (A_n × 5/8)", {}, {"frequency": 8.0}),
     ("theta0_E4_f5_soft4", "θ = 0, E = 4, stiffness ÷ 4", {}, {"frequency": 5.0, "stiffness_factor": 0.25}),
+    ("theta0_E4_f5_stiff4", "θ = 0, E = 4, stiffness × 4", {}, {"frequency": 5.0, "stiffness_factor": 4.0}),
+    # the driven bed was still speeding up in its first blocks: 100 more time units, started from the end of
+    # that run (its 130 time units become the equilibration)
+    ("theta54_nt0_f5_cont", "θ = 54.74°, ξ_nt = 0, continued", {**TILTED, NT: 0.0},
+     {"frequency": 5.0, "continue_from": "theta54_nt0_f5"}),
 ]
 # the issue's wording puts the frequency series on the driven ξ_nt = 0 case; run with --extra
 EXTRA = [
@@ -79,6 +86,7 @@ def options_of(problem: Problem, dem: dict, quick: bool) -> dict:
     """Run lengths from the fixed simulated times; a stiffness factor applies to the default stiffness."""
     dem = dict(dem)
     factor = dem.pop("stiffness_factor", None)
+    dem.pop("continue_from", None)
     f = dem["frequency"]
     if quick:
         dem.update(equilibration_periods=2, averaging_periods=4, blocks=2, samples_per_period=2, stiffness=2.0e4)
@@ -108,8 +116,17 @@ def run_case(name: str, label: str, changes: dict, dem: dict, work: Path, quick:
 
     problem = problem_of(changes)
     opts = options_of(problem, dem, quick)
-    setup = build(problem, opts)
     run_dir = work / name
+    source = dem.get("continue_from")
+    if source:  # equilibrated = the whole earlier run: start from its last restart, average as many periods again
+        src = json.loads((work / source / "checkpoint.json").read_text())
+        opts["equilibration_periods"] = src["periods_done"]
+        if not (run_dir / "checkpoint.json").exists():
+            run_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copy(work / source / src["restart"], run_dir / src["restart"])
+            atomic_write_json(run_dir / "checkpoint.json", {**src, "blocks_done": 0, "blocks_file": None,
+                                                            "max_overlap": 0.0})
+    setup = build(problem, opts)
     timing = run_dir / "runtime.json"
     done = (run_dir / RESULT).exists() and (run_dir / INPUT).exists() \
         and (run_dir / INPUT).read_text() == setup.input_text()
