@@ -277,12 +277,28 @@ def cmd_sweep(args) -> int:
     if len(fields) != len(values):
         raise ValueError(f"sweep: {len(fields)} --field and {len(values)} --values; give one --values per --field")
     problem = _load(args.config)
+    if len(fields) == 1 and (args.workers or args.scheduler):
+        raise ValueError("--workers/--scheduler run a grid's rows in parallel; a one-field sweep is one "
+                         "warm-started chain (give a second --field/--values for a map)")
     if len(fields) == 1:
         return _sweep_one(problem, fields[0], _parse_values(values[0]), args, sweep)
     axes = {f: _parse_values(v) for f, v in zip(fields, values)}
     if len(set(axes)) != len(axes):
         raise ValueError(f"sweep: a field is given twice: {fields}")
-    result = grid_sweep(problem, axes, progress=not args.quiet)
+    executor = None
+    if args.scheduler:
+        from granmodel.errors import InputError
+
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise InputError('--scheduler needs Dask: pip install "granmodel[scale]"') from None
+        executor = Client(args.scheduler)
+    try:
+        result = grid_sweep(problem, axes, progress=not args.quiet, workers=args.workers, executor=executor)
+    finally:
+        if executor is not None:
+            executor.close()
     table = result.to_dataframe()
     keys = [k for k in _keys(table) if k in table and k != "converged"]
     print(table[keys + ["status"]].to_string(float_format=lambda x: f"{x:.6g}"))
@@ -602,6 +618,9 @@ def main(argv=None) -> int:
     p.add_argument("--netcdf", help="the table as NetCDF (xarray)")
     p.add_argument("--plot", help="PNG: one panel per quantity (a map for a two-field grid)")
     p.add_argument("--plot-key", default="T_sqrt_base", help="summary key of a grid map (default T_sqrt_base)")
+    p.add_argument("--workers", type=_number_option("--workers", 1, 1024, integer=True, what="a number of processes"),
+                   help="a grid's rows on this many local processes (results identical to serial)")
+    p.add_argument("--scheduler", help="a grid's rows on a Dask cluster: the scheduler's address (tcp://host:8786)")
     p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("rerun", help="re-run a sweep or grid from its JSON and compare")
     p.add_argument("result", help="JSON written by 'granmodel sweep --json'")

@@ -134,6 +134,14 @@ class Solution:
         return cls(problem, model, {"converged": False, "state": "failed"}, report, [f"failed: {reason}"],
                    profiles={}, identities={})
 
+    def detached(self) -> "Solution":
+        """This solution without the model's evaluator (summary, flags, solver report, problem and the
+        discrete unknowns, so it still warm-starts a solve on the same mesh; no profiles): small and
+        picklable, to travel between processes (:func:`granmodel.studies.sweep.grid_sweep` workers)."""
+        return Solution(self.problem, self.model, dict(self.summary), self.solver, list(self.flags), outputs=None,
+                        discrete=self.discrete, profiles={}, identities={},
+                        outputs_declared=(self.summary_outputs, self.profile_outputs))
+
     @property
     def state(self):
         """The collocation unknowns (None for a compact bed)."""

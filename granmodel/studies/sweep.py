@@ -501,8 +501,8 @@ class GridResult:
 
 
 def _neighbour(index: tuple, done: dict):
-    """The solved neighbour a grid point warm-starts from: one step back along the last axis that can
-    step back and whose point converged; (axis, its index) or None."""
+    """The solved neighbour a point of the spine warm-starts from: one step back along the last axis that
+    can step back and whose point converged; (axis, its index) or None."""
     for axis in reversed(range(len(index))):
         if index[axis] > 0:
             back = index[:axis] + (index[axis] - 1,) + index[axis + 1:]
@@ -512,18 +512,50 @@ def _neighbour(index: tuple, done: dict):
     return None
 
 
-def grid_sweep(problem: Problem, axes: dict, progress: bool = True, solver: NewtonSolver | None = None) -> GridResult:
-    """Solve ``problem`` on the product grid of ``axes`` ({dotted path: values}, two or more paths).
+def solve_row(row_problem: Problem, path: str, values: list, start: Solution | None, start_value,
+              detach: bool = False) -> list:
+    """One row of a grid: ``row_problem`` with ``path`` set to each of ``values`` in turn, warm-started
+    from ``start`` (the row's first point, already solved; None: cold), with its own Newton solver, so
+    that the row's results do not depend on which process solves it or what it solved before.  The
+    first value is ``start``'s own and is not solved again.  ``detach``: return picklable solutions
+    (:meth:`Solution.detached`) for another process."""
+    solver = sweep_solver(row_problem)
+    out, previous, previous_value = [], start, start_value
+    for value in values:
+        sol = solve_point(row_problem, path, value, previous, previous_value, solver)
+        out.append(sol.detached() if detach else sol)
+        if sol.converged and sol.state is not None:
+            previous, previous_value = sol, value
+    return out
 
-    Points are solved in C order (the last path fastest), each warm-started from its solved neighbour
-    one step back along the last axis that has one (along a row; the first point of a row from the
-    row before), with the step halving of :func:`sweep` along that axis.  Every point is validated
-    before the first solve (:class:`InputError` naming the path and value).  A point whose solve raises
-    becomes a failed point; Ctrl-C returns the points finished so far (``interrupted``).
+
+def grid_sweep(problem: Problem, axes: dict, progress: bool = True, workers: int | None = None,
+               executor=None) -> GridResult:
+    """Solve ``problem`` on the product grid of ``axes`` ({dotted path: values}, one or more paths).
+
+    Two phases (so that a row never depends on another row):
+
+    1. the *spine*: every point whose last index is 0, in C order, each warm-started from its solved
+       neighbour one step back along the last axis that has one (step halving as in :func:`sweep`);
+    2. the *rows*: for each spine point, the chain along the last path, warm-started point to point
+       from the spine point, each row with its own Newton solver.
+
+    Rows are independent, so they run in parallel on ``workers`` local processes (a
+    :class:`concurrent.futures.ProcessPoolExecutor`) or on ``executor``, any object with
+    ``submit(fn, *args)`` returning futures (a ``ProcessPoolExecutor`` or a ``dask.distributed.Client``:
+    the same code submits to a cluster by address); the results are identical to the serial run
+    (``workers=None``), bit for bit, in the same order.  Points solved elsewhere come back detached
+    (summary, flags, solver report and unknowns; no profiles).
+
+    Every point is validated before the first solve (:class:`InputError` naming the path and value).
+    A point whose solve raises becomes a failed point; Ctrl-C returns the points finished so far, in
+    C order up to the first unfinished row (``interrupted``).
     """
     axes = {str(p): list(v) for p, v in dict(axes).items()}
     if len(axes) < 1:
         raise InputError("grid sweep: give at least one field")
+    if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
+        raise InputError(f"grid sweep: workers must be a whole number >= 1, got {workers!r}")
     for path, values in axes.items():
         validate_values(problem, path, values)
     result = GridResult(axes, problem=problem)
@@ -532,37 +564,72 @@ def grid_sweep(problem: Problem, axes: dict, progress: bool = True, solver: Newt
     if total > 1_000_000:
         raise InputError(f"grid sweep of {total} points: at most 1000000 in one call")
     paths = result.paths
-    combos = list(itertools.product(*(range(n) for n in shape)))
+    last = paths[-1]
+    spine_indices = list(itertools.product(*(range(n) for n in shape[:-1]))) or [()]
     targets = {}
-    for index in combos:  # every combination validated first
-        values = [axes[p][i] for p, i in zip(paths, index)]
+    for lead in spine_indices:  # every point validated first (a row's problem, then each value on it)
+        values = [axes[p][i] for p, i in zip(paths[:-1], lead)]
         target = problem
         try:
-            for path, value in zip(paths, values):
+            for path, value in zip(paths[:-1], values):
                 target = target.replace(path, value)
+            for value in axes[last]:
+                target.replace(last, value)
         except (ValidationError, ValueError, TypeError) as exc:
-            raise InputError(f"grid sweep: the point {dict(zip(paths, values))} is invalid ({exc})") from exc
-        targets[index] = target
-    solver = sweep_solver(problem) if solver is None else solver
-    done = {}
+            raise InputError(f"grid sweep: a point of {dict(zip(paths[:-1], values))} is invalid ({exc})") from exc
+        targets[lead] = target
+    bar = tqdm(total=total, desc=" × ".join(paths), disable=not progress, leave=False)
+    rows: dict = {}
+    pool = None
     try:
-        for index in tqdm(combos, desc=" × ".join(paths), disable=not progress, leave=False):
-            near = _neighbour(index, done)
-            t0 = time.perf_counter()
+        spine, spine_solver = {}, sweep_solver(problem)
+        for lead in spine_indices:  # phase 1, always here
+            near = _neighbour(lead, spine)
+            first = axes[last][0]
             if near is None:
-                sol = solve_point(targets[index], paths[-1], axes[paths[-1]][index[-1]], None, None, solver)
+                sol = solve_point(targets[lead], last, first, None, None, spine_solver)
             else:
                 axis, back = near
                 path = paths[axis]
-                base = targets[back]  # the neighbour's problem: only ``path`` differs
-                sol = solve_point(base, path, axes[path][index[axis]], done[back], axes[path][back[axis]], solver)
-            log.debug("grid point %s: %s in %.3f s", dict(zip(paths, (axes[p][i] for p, i in zip(paths, index)))),
-                      sol.status, time.perf_counter() - t0)
-            done[index] = sol
-            result.solutions.append(sol)
+                base = targets[back].replace(last, first)
+                sol = solve_point(base, path, axes[path][lead[axis]], spine[back], axes[path][back[axis]],
+                                  spine_solver)
+            spine[lead] = sol
+            bar.update(1)
+        tail = axes[last][1:]
+        if workers is not None and workers > 1 and executor is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            pool = executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        if executor is None:
+            for lead in spine_indices:  # phase 2, serial
+                start = spine[lead] if spine[lead].converged and spine[lead].state is not None else None
+                rows[lead] = solve_row(targets[lead], last, tail, start, axes[last][0])
+                bar.update(len(tail))
+        else:
+            futures = {}
+            for lead in spine_indices:
+                start = spine[lead] if spine[lead].converged and spine[lead].state is not None else None
+                futures[lead] = executor.submit(solve_row, targets[lead], last, tail,
+                                                None if start is None else start.detached(), axes[last][0], True)
+            for lead in spine_indices:  # in order: rows are kept in C order
+                rows[lead] = futures[lead].result()
+                bar.update(len(tail))
     except KeyboardInterrupt:
         result.interrupted = True
-        result.stopped = f"interrupted after {len(result.solutions)} of {total} points"
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.shutdown(wait=not result.interrupted, cancel_futures=True)
+    for lead in spine_indices:
+        if lead not in rows:
+            break
+        result.solutions.append(spine[lead])
+        result.solutions.extend(rows[lead])
+    if result.interrupted:
+        result.stopped = f"interrupted after {len(result.solutions)} of {total} points (whole rows kept)"
+    log.info("grid of %d points: %d solved, %d failed", total, len(result.solutions), len(result.failures))
     return result
 
 
