@@ -96,6 +96,7 @@ def main() -> dict:
     pack_s, _ = timed(lambda: [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas])
     api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
 
+    bvp_s, bvp_failures, bvp_error = solve_bvp_sweep(problem, thetas, api)
     report = {
         **cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res),
         "sweep50_newton_only_s": sweep_raw_s,
@@ -103,14 +104,78 @@ def main() -> dict:
         "sweep50_parameter_packing_s": pack_s,
         "sweep50_full_api_s": api_s,
         "sweep50_full_api_failures": len(api.failures),
+        "sweep50_solve_bvp_tol1e-3_s": bvp_s,
+        "sweep50_solve_bvp_failures": bvp_failures,
+        "sweep50_solve_bvp_worst_relative_error": bvp_error,
+        "ratio_solve_bvp_over_full_api": bvp_s / api_s,
+        "full_api_profile": profile_table(problem, thetas),
         "notes": "full-API sweep adds per point: Problem validation, collision-rule build, summary "
                  "(heights by quadrature, density peak by root finding) and the half-mesh error estimate",
     }
     return report
 
 
+def solve_bvp_sweep(problem: Problem, thetas, reference, tol: float = 1e-3):
+    """The same 50-point sweep with scipy's solve_bvp on the same equations (the independent implementation
+    of tests/oracle, s = 1 − m/m_t), each point warm-started from the previous point's mesh and values; the
+    time, the failures, and the worst relative error of T^½(0), ν(0), β against the full-API sweep."""
+    from scipy.integrate import solve_bvp
+
+    from tests.oracle.common import array_rule, vibration_beta
+    from tests.oracle.isotropic import S_SINGULAR, IsotropicSolution, _rhs, base_flux, slip_velocity, solve_isotropic
+
+    b, v, m_t = problem.boundary, problem.vibration, problem.bed.mass_holdup
+    e, e_w = problem.particles.restitution, b.restitution
+    rule = array_rule(b.spacing_t, b.spacing_alpha, b.angle_deg, b.size_ratio)
+    first = solve_isotropic(m_t, e, e_w, vibration_beta(v.energy, thetas[0], v.phi_deg, v.phase_nt_deg,
+                                                        v.phase_ntau_deg), rule, tol=tol)
+    x, y = first.bvp.x, first.bvp.y
+    failures, worst = 0, 0.0
+    t0 = time.perf_counter()
+    for theta, ref in zip(thetas, reference.solutions):
+        beta = vibration_beta(v.energy, float(theta), v.phi_deg, v.phase_nt_deg, v.phase_ntau_deg)
+        res = solve_bvp(lambda ss, yy: _rhs(ss, yy, m_t, e), lambda ya, yb: np.array(
+            [ya[1], m_t * yb[1] - base_flux(yb[0], m_t, e_w, beta, rule)]), x, y, S=S_SINGULAR, tol=tol,
+            max_nodes=100000)
+        if not (res.success and np.all(res.y[0] > 0)):
+            failures += 1
+            continue
+        x, y = res.x, res.y
+        sol = IsotropicSolution(m_t, e, res, slip_velocity(float(res.sol(1.0)[0]) ** 2, beta, rule))
+        w, _, nu, _ = sol.fields(np.array([0.0]))
+        got = {"T_sqrt_base": float(w[0]), "nu_base": float(nu[0]), "beta": sol.height(0.99)}
+        worst = max(worst, max(abs(got[k] - ref.summary[k]) / abs(ref.summary[k]) for k in got))
+    return time.perf_counter() - t0, failures, worst
+
+
+def profile_table(problem: Problem, thetas, rows: int = 12) -> list:
+    """Where the full-API sweep's time goes: the granmodel functions with the most cumulative time."""
+    import cProfile
+    import pstats
+
+    prof = cProfile.Profile()
+    prof.enable()
+    sweep(problem, "vibration.theta_deg", list(thetas), progress=False)
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    total = max(ct for (_, _, _), (_, _, _, ct, _) in stats.items())
+    out = []
+    for (path, line, name), (_, calls, _, cum, _) in sorted(stats.items(), key=lambda kv: -kv[1][3]):
+        if "granmodel" in path and name not in ("sweep", "solve_point", "_solve_with_halving"):
+            out.append({"function": f"{Path(path).parent.name}/{Path(path).name}:{name}", "calls": calls,
+                        "cumulative_share": round(cum / total, 3)})
+        if len(out) >= rows:
+            break
+    return out
+
+
 if __name__ == "__main__":
     rep = main()
     for k, v in rep.items():
-        print(f"{k:32s} {v}")
+        if isinstance(v, list):
+            print(f"{k}:")
+            for row in v:
+                print(f"    {row['cumulative_share']:6.1%}  {row['calls']:6d} calls  {row['function']}")
+        else:
+            print(f"{k:32s} {v}")
     Path(__file__).with_name("results.json").write_text(json.dumps(rep, indent=1))

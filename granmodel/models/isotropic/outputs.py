@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.integrate import simpson
-from scipy.optimize import brentq
 
 from granmodel.models.base import Output
 from granmodel.models.outputs import (
@@ -23,6 +22,27 @@ SUMMARY = COMMON_SUMMARY + (
 __all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "SUMMARY", "IsotropicOutputs"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
 _GL = np.polynomial.legendre.leggauss(16)
+
+
+def chebyshev_root(f, a: float, b: float, points: int = 12, rounds: int = 2) -> float:
+    """The root of ``f`` (vectorised, analytic on [a, b], one sign change) by Chebyshev interpolation:
+    ``points`` values per round in one call, the interpolant's root, then the same on a bracket 10⁴
+    times narrower around it.  Interpolation error ~ (width/4)^points, so two rounds reach round-off
+    with two calls of ``f`` where bisection-type searches need a call per step."""
+    cheb = np.polynomial.chebyshev
+    t = np.cos(np.pi * (np.arange(points) + 0.5) / points)  # Chebyshev nodes of the first kind
+    lo, hi, root = float(a), float(b), 0.5 * (a + b)
+    for _ in range(rounds):
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        coef = cheb.chebfit(t, f(mid + half * t), points - 1)
+        roots = cheb.chebroots(coef)
+        real = roots[(np.abs(roots.imag) < 1e-9) & (np.abs(roots.real) <= 1.0 + 1e-12)].real
+        if len(real) == 0:  # no root of the interpolant inside: keep the bracket's best point
+            break
+        root = float(mid + half * real[np.argmin(np.abs(real))])
+        width = 1e-4 * half
+        lo, hi = max(float(a), root - width), min(float(b), root + width)
+    return root
 
 
 class IsotropicOutputs(Outputs):
@@ -115,7 +135,7 @@ class IsotropicOutputs(Outputs):
             return 0.0
         nu = self.fields(x)[2]
         k = max(down, key=lambda i: nu[i])
-        return float(brentq(lambda s: self.density_slope(np.array([s]))[0], x[k], x[k + 1], xtol=1e-15))
+        return chebyshev_root(self.density_slope, x[k], x[k + 1])
 
     def summary(self) -> dict:
         """The SUMMARY keys; "top" values at the free surface x = 1; u is uniform (the floor slip)."""
