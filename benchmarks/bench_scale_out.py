@@ -26,6 +26,11 @@ CONFIG = {
 }
 
 
+def _warm(problem, axes) -> int:
+    """A small map on a worker, so that its compiled problem is cached before the timing."""
+    return len(grid_sweep(problem, axes, progress=False).solutions)
+
+
 def main(side: int, workers: int) -> dict:
     from dask.distributed import Client, LocalCluster
 
@@ -42,7 +47,7 @@ def main(side: int, workers: int) -> dict:
     times["pool"] = time.perf_counter() - t0
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             Client(cluster) as client:
-        client.submit(grid_sweep, problem, {k: v[:2] for k, v in axes.items()}, False).result()  # warm workers
+        client.run(_warm, problem, {k: v[:2] for k, v in axes.items()})  # compile on every worker first
         t0 = time.perf_counter()
         runs["dask"] = grid_sweep(problem, axes, progress=False, executor=client)
         times["dask"] = time.perf_counter() - t0
