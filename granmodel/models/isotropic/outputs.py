@@ -118,22 +118,25 @@ class IsotropicOutputs(Outputs):
 
     def density_slope(self, x):
         """dν/dx from differentiating p(ν(λ), T) = m_t(1 − x), with dT/dx = −m_t q/(νκ) (5.6)."""
+        return self._slope_and_density(x)[0]
+
+    def _slope_and_density(self, x):
+        """(dν/dx, ν) at mass fractions x < 1 (:meth:`density_slope`), from one evaluation of the state."""
         w, q, nu, free, lam = self.state(x)
         T = w**2
         h = 1e-30
         dlogp = np.imag(self.model.log_pressure(lam + 1j * h, T, self.e)) / h  # complex step: exact
         dT = -self.m_t * q / (nu * self.model.closure.conductivity(nu, T, self.e, free))
         dlam = (-1.0 / (1.0 - np.asarray(x)) - dT / T) / dlogp  # p ∝ T at fixed λ
-        return nu * free * dlam
+        return nu * free * dlam, nu
 
     def density_peak(self) -> float:
         """Mass fraction of the maximum of ν: root of dν/dx (x = 0 if ν decreases from the base)."""
         x = self._dense_x(8)
-        slope = self.density_slope(x)
+        slope, nu = self._slope_and_density(x)
         down = np.nonzero((slope[:-1] > 0) & (slope[1:] <= 0))[0]
         if len(down) == 0:
             return 0.0
-        nu = self.fields(x)[2]
         k = max(down, key=lambda i: nu[i])
         return chebyshev_root(self.density_slope, x[k], x[k + 1])
 
@@ -192,8 +195,16 @@ class IsotropicOutputs(Outputs):
         return self.fields(x)[:2]
 
     def pack_onto(self, compiled) -> np.ndarray:
-        fine = self._interp
-        return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
+        """This solution's collocation polynomials (states and λ) evaluated at the other mesh's nodes and
+        Legendre points: two vectorised evaluations, no pressure inversion (Newton on that mesh removes the
+        interpolation error)."""
+        if compiled.n_end_algebraic:
+            fine = self._interp
+            return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
+        xn, xc = compiled.mesh, compiled.collocation_x()
+        nodes, _ = self._interp(xn)
+        states, lam = self._interp(xc.ravel())
+        return compiled.pack(nodes, states.reshape(xc.shape + (-1,)), lam.reshape(xc.shape + (-1,)))
 
     def identities(self, profiles: dict) -> dict:
         """Relative residuals of the conservation identities (should sit at solver/quadrature accuracy)."""
