@@ -6,6 +6,7 @@ Times are wall-clock medians on this machine; each line states the achieved accu
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -118,15 +119,19 @@ def main() -> dict:
 def solve_bvp_sweep(problem: Problem, thetas, reference, tol: float = 1e-3):
     """The same 50-point sweep with scipy's solve_bvp on the same equations (the independent implementation
     of tests/oracle, s = 1 − m/m_t), each point warm-started from the previous point's mesh and values; the
-    time, the failures, and the worst relative error of T^½(0), ν(0), β against the full-API sweep."""
+    time (with the same summary per point), the failures, and the worst relative error of the summary's
+    temperatures, densities and heights against the full-API sweep (whose error estimate is ≤ 1e-6)."""
     from scipy.integrate import solve_bvp
 
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tests.oracle
     from tests.oracle.common import array_rule, vibration_beta
     from tests.oracle.isotropic import S_SINGULAR, IsotropicSolution, _rhs, base_flux, slip_velocity, solve_isotropic
 
     b, v, m_t = problem.boundary, problem.vibration, problem.bed.mass_holdup
     e, e_w = problem.particles.restitution, b.restitution
-    rule = array_rule(b.spacing_t, b.spacing_alpha, b.angle_deg, b.size_ratio)
+    spacing_alpha = b.spacing_t if b.spacing_alpha is None else b.spacing_alpha  # a square array: Δ_α = Δ_t
+    angle = 90.0 if b.angle_deg is None else b.angle_deg
+    rule = array_rule(b.spacing_t, spacing_alpha, angle, b.size_ratio)
     first = solve_isotropic(m_t, e, e_w, vibration_beta(v.energy, thetas[0], v.phi_deg, v.phase_nt_deg,
                                                         v.phase_ntau_deg), rule, tol=tol)
     x, y = first.bvp.x, first.bvp.y
@@ -142,9 +147,9 @@ def solve_bvp_sweep(problem: Problem, thetas, reference, tol: float = 1e-3):
             continue
         x, y = res.x, res.y
         sol = IsotropicSolution(m_t, e, res, slip_velocity(float(res.sol(1.0)[0]) ** 2, beta, rule))
-        w, _, nu, _ = sol.fields(np.array([0.0]))
-        got = {"T_sqrt_base": float(w[0]), "nu_base": float(nu[0]), "beta": sol.height(0.99)}
-        worst = max(worst, max(abs(got[k] - ref.summary[k]) / abs(ref.summary[k]) for k in got))
+        got = sol.summary()  # the same summary as the API's (density peak, heights): the same sweep
+        keys = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta")
+        worst = max(worst, max(abs(got[k] - ref.summary[k]) / abs(ref.summary[k]) for k in keys))
     return time.perf_counter() - t0, failures, worst
 
 
