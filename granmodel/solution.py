@@ -413,5 +413,14 @@ class Solution:
         text = f"# granmodel {self.model} solution ({self.status}); units: {note}\n" + frame.to_csv()
         atomic_write_text(path, text)
 
+    def sensitivity(self, outputs, inputs):
+        """d(summary ``outputs``)/d(numeric ``inputs``) (a key/path or lists of them) of this converged
+        solution, exact by the implicit-function theorem on its collocation system: a
+        :class:`granmodel.sensitivity.Sensitivity` (``s["mass_flow_t", "vibration.theta_deg"]``; per unit of
+        the input as given, e.g. per degree).  See docs/design.md."""
+        from granmodel.sensitivity import sensitivity
+
+        return sensitivity(self, outputs, inputs)
+
 
 NON_FINITE_FLAG = "non_finite:"

@@ -234,3 +234,11 @@ class Model(ABC):
     def refine_domain(self, solution):
         """(Problem with a larger domain, why) if ``solution`` shows the domain was too small, else None."""
         return None
+
+    def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
+        """Summary keys ``names`` as CasADi SX expressions of the unknowns X and the parameters p of
+        ``compiled`` (for exact sensitivities and optimal design, :mod:`granmodel.sensitivity`); ``outputs``
+        is the numeric evaluator at the solved point (to locate coordinates found by a search, which the
+        expressions linearise there: docs/design.md).  Raise KeyError for a key without a symbolic form.
+        Default: none (sensitivities and ``optimise`` then refuse this model's outputs by name)."""
+        raise KeyError(f"the {self.name} model declares no symbolic summary outputs (Model.symbolic_summary)")
