@@ -32,8 +32,9 @@ the exact balance, so with the truncated F, D the balance has an O(v) error:
     exact odd part:  (1+e) (v.k) [3 (1+e) s^2 / 4 - T] kk
     code odd part:   (1+e) s^2 / 4 (v k + k v)
 
-``test_balance_with_slip_odd_part`` checks (b) at v != 0 against the code and is a strict
-xfail for that reason (the thesis's stated approximation, kept by granmodel);
+``test_balance_with_slip_odd_part`` checks (b) at v != 0 against the code: a strict xfail for the
+thesis's rates (``boundary.rates: thesis``, the stated approximation, granmodel's default) and a pass
+for ``boundary.rates: exact`` (granmodel.boundaries.exact, docs/walls.md), which are the forms above;
 ``test_exact_*`` check the Monte Carlo against the exact forms above.
 """
 from __future__ import annotations
@@ -44,6 +45,7 @@ from math import erf, exp, pi, sqrt
 import numpy as np
 import pytest
 
+from granmodel.boundaries.exact import exact_transfer_rates
 from granmodel.boundaries.transfer import transfer_rates
 from granmodel.geometry.quadrature import CollisionRule
 
@@ -137,8 +139,9 @@ def _mc(kname, bname, e, slip):
     return out
 
 
-def _code(k, B, v, e):
-    r = transfer_rates(CollisionRule(np.array([k]), np.array([1.0])), 1.0, T, B, v, e)
+def _code(k, B, v, e, rates="thesis"):
+    rule = CollisionRule(np.array([k]), np.array([1.0]))
+    r = (transfer_rates if rates == "thesis" else exact_transfer_rates)(rule, 1.0, T, B, v, e)
     M = np.asarray(r.M, float).reshape(3)
     F = np.asarray(r.F, float)
     D = np.asarray(r.D, float)
@@ -237,17 +240,21 @@ def test_trace_dissipation_no_slip_rigid_wall(e):
         assert abs(tr_mc) < 1e-12 and tr_se < 1e-12
 
 
-@pytest.mark.xfail(strict=True, reason="the thesis truncates F, D at Phi = 0 ((3.29), (3.33), (3.34)) while "
-                   "the balance keeps the O(v) slip work; documented in docs/reconstructions.md")
+THESIS_TRUNCATION = pytest.mark.xfail(strict=True, reason=(
+    "the thesis truncates F, D at Phi = 0 ((3.29), (3.33), (3.34)) while the balance keeps the O(v) slip work; "
+    "documented in docs/reconstructions.md"))
+
+
+@pytest.mark.parametrize("rates", [pytest.param("thesis", marks=THESIS_TRUNCATION), "exact"])
 @pytest.mark.parametrize("kname", list(KS))
-def test_balance_with_slip_odd_part(kname):
+def test_balance_with_slip_odd_part(kname, rates):
     """(b), derivative in v: odd part of the MC balance vs odd part of the code's balance."""
     k, B, e, v = KS[kname], BS["rand"], E_W, V_SLIP
     _, _, S_mc, S_se, tr_mc, tr_se = _mc(kname, "rand", e, True)["odd"]
     s = sqrt(k @ (T * np.eye(3) + B) @ k)
     slack3 = 4 * (1 + e) ** 2 * np.linalg.norm(v) ** 3 / s
-    Mp, Fp, Dp, bp = _code(k, B, v, e)
-    Mm, Fm, Dm, bm = _code(k, B, -v, e)
+    Mp, Fp, Dp, bp = _code(k, B, v, e, rates)
+    Mm, Fm, Dm, bm = _code(k, B, -v, e, rates)
     tr_code = 0.5 * ((Mp @ v + np.trace(Fp - Dp)) - (Mm @ -v + np.trace(Fm - Dm)))
     errors = []
     for args in (("1/2 Delta(CC) odd part in v", S_mc, S_se, 0.5 * (bp - bm), slack3),
@@ -302,3 +309,19 @@ def test_exact_forms_reduce_to_code_at_zero_slip(kname):
     k, B = KS[kname], BS["rand"]
     for a, b in zip(_exact(k, B, np.zeros(3), E_W), _code(k, B, np.zeros(3), E_W)):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("kname", list(KS))
+def test_exact_rates_with_slip_no_slack(kname):
+    """``rates: exact`` against the Monte Carlo at +v and -v with no slack: M and the full balance (3.2)
+    (not only their odd parts), and against the closed forms above to round-off."""
+    k, B, e, v = KS[kname], BS["rand"], E_W, V_SLIP
+    res = _mc(kname, "rand", e, True)
+    for sign, key in ((1, "+"), (-1, "-")):
+        M_mc, M_se, S_mc, S_se, tr_mc, tr_se = res[key]
+        M, F, D, bal = _code(k, B, sign * v, e, "exact")
+        _check(f"exact-rate M ({key}v)", M_mc, M_se, M)
+        _check(f"exact-rate balance ({key}v)", S_mc, S_se, bal)
+        _check(f"exact-rate trace ({key}v)", tr_mc, tr_se, M @ (sign * v) + np.trace(F - D))
+        for a, b in zip((M, F, D, bal), _exact(k, B, sign * v, e)):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)

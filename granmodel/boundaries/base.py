@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar
+from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from granmodel.boundaries import transfer
+from granmodel.boundaries import exact, transfer
 from granmodel.geometry.quadrature import CollisionRule
 
 
@@ -28,6 +28,21 @@ class BoundaryParameters(BaseModel):
 
     kind: str
     restitution: float = Field(gt=0.0, le=1.0, description="wall restitution e_w, 0 < e_w <= 1")
+    rates: Literal["thesis", "exact"] = Field("thesis", description=(
+        "wall transfer rates: 'thesis' (M to first order in the slip, F and D at zero slip, (3.29)–(3.37)) or "
+        "'exact' (the Gaussian integrals (3.26)–(3.28) at any slip, docs/walls.md)"))
+    wall_motion: Literal["gaussian", "harmonic"] = Field("gaussian", description=(
+        "the floor's velocity with rates 'exact': 'gaussian' (statistical, covariance β, (3.24)) or 'harmonic' "
+        "(the deterministic single-frequency orbit of covariance β, rates averaged over its phase; docs/walls.md)"))
+    phase_points: int = Field(16, ge=4, le=256, description=(
+        "phases of the harmonic wall's average (periodic trapezoidal rule); used with wall_motion 'harmonic'"))
+
+    @model_validator(mode="after")
+    def _harmonic_needs_exact(self):
+        if self.wall_motion == "harmonic" and self.rates != "exact":
+            raise ValueError("wall_motion 'harmonic' needs rates 'exact' (the thesis's rates are an expansion in "
+                             "the slip, which the floor's velocity at a phase is not small against)")
+        return self
 
 
 class Boundary(ABC):
@@ -70,7 +85,7 @@ class Boundary(ABC):
 
     @classmethod
     def transfer_rates(cls, rule, nu_chi, T, beta, slip, e_w, Khat=None, velocity_gradient=None,
-                       contact_distance=1.0) -> transfer.TransferRates:
+                       contact_distance=1.0, wall=None) -> transfer.TransferRates:
         """M_i (3.29)–(3.32), F_ij (3.33), D_ij (3.34) at the wall: the one hook every model calls.
 
         For an isotropic Maxwellian flow without velocity gradient (Chapter 5) ``Khat`` and
@@ -79,5 +94,12 @@ class Boundary(ABC):
         order.  ``rule`` is (directions, weights), numeric or symbolic, so that one compiled problem
         serves every geometry of the same boundary class.  A boundary with other collision dynamics
         overrides this method (keeping the signature); every model then uses its rates.
+
+        ``wall`` (an :class:`~granmodel.boundaries.exact.WallSpec`, from ``boundary.rates`` and
+        ``boundary.wall_motion``) selects the exact rates of :mod:`granmodel.boundaries.exact`; models pass it
+        only when it is not None (the thesis's rates), so an override without it still serves the default.
         """
+        if wall is not None:
+            return exact.exact_transfer_rates(rule, nu_chi, T, beta, slip, e_w, Khat, velocity_gradient,
+                                              contact_distance, wall)
         return transfer.transfer_rates(rule, nu_chi, T, beta, slip, e_w, Khat, velocity_gradient, contact_distance)

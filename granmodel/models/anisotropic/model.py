@@ -35,6 +35,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from granmodel.boundaries import options as wall_options
 from granmodel.closures.base import ClosureSpec
 from granmodel.closures.tensor import as_sx
 from granmodel.discretisation.meshes import zeta_mesh
@@ -84,14 +85,21 @@ class AnisotropicFreeSurface(Model):
         opts = problem.solver
         depth = opts.truncation_depth if problem.bed.inclination_deg == 0.0 else min(opts.truncation_depth,
                                                                                      INCLINED_TRUNCATION)
-        return (("zeta_top", float(depth)),)
+        return (("zeta_top", float(depth)),) + wall_options.wall_structure(problem)  # + the wall-rate option (docs/walls.md)
+
+    @classmethod
+    def check_problem(cls, problem, closure_cls) -> None:
+        """The closure check of :class:`Model`, and a harmonic wall only for a single-frequency β."""
+        super().check_problem(problem, closure_cls)
+        wall_options.check_wall_option(problem)
 
     @cached_property
     def parameters(self) -> NamedLayout:
-        return NamedLayout(inclined_bed_parameters(self.n_nodes))
+        return NamedLayout(inclined_bed_parameters(self.n_nodes) + wall_options.wall_option_parameters(self.structure))
 
     def parameter_values(self, setup, inclination_rad: float | None = None) -> np.ndarray:
-        return self.parameters.pack(**inclined_bed_values(setup, self.n_nodes, inclination_rad))
+        return self.parameters.pack(**inclined_bed_values(setup, self.n_nodes, inclination_rad),
+                                    **wall_options.wall_option_values(setup, self.structure))
 
     def mesh(self, n_intervals: int, grading: float) -> np.ndarray:
         return zeta_mesh(n_intervals, grading, self.zeta_top)
@@ -192,8 +200,10 @@ class AnisotropicFreeSurface(Model):
         Khat = as_sx(deviator_from_pairs(*[T0 * Y["a"][k] for k in range(5)]))
         v = -ca.vertcat(Y["u"], 0.0)  # slip U − u(0)
         du = ca.vertcat(self._local(0.0, y0, lam0, self.local_parameters(p))[0], 0.0)
+        wall = wall_options.wall_spec(self.structure, P)  # None: the thesis's rates; else exact (docs/walls.md)
         unit = self.boundary_cls.transfer_rates(rule, 1.0, T0, beta, v, P["e_w"], Khat=Khat, velocity_gradient=du,
-                                                contact_distance=P["contact_distance"])
+                                                contact_distance=P["contact_distance"],
+                                                **({} if wall is None else {"wall": wall}))
         nu_chi = P["m_t"] * P["cos_phi"] / unit.M[2]  # (4.30)
         M = nu_chi * unit.M
         half_q = 0.5 * (ca.mtimes(M, v.T) + ca.mtimes(v, M.T)) + nu_chi * (unit.F - unit.D)  # (3.2)

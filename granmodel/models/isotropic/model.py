@@ -34,6 +34,8 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from granmodel.boundaries import exact as exact_rates
+from granmodel.boundaries import options as wall_options
 from granmodel.discretisation.meshes import mass_mesh
 from granmodel.layout import NamedLayout
 from granmodel.models.base import Coordinate, Model, ModelMismatchError
@@ -61,13 +63,21 @@ class IsotropicFreeSurface(Model):
             raise ModelMismatchError(
                 f"bed.inclination_deg = {problem.bed.inclination_deg:g}: the isotropic model (Chapter 5) is for "
                 "horizontal floors (no shear stress); use closure 'anisotropic'")
+        wall_options.check_wall_option(problem)
+
+    @classmethod
+    def structure_of(cls, problem) -> tuple:
+        """The wall-rate option (``boundary.rates``, ``wall_motion``; none for the thesis's rates, docs/walls.md)."""
+        return wall_options.wall_structure(problem)
 
     @cached_property
     def parameters(self) -> NamedLayout:
-        return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes))
+        return NamedLayout([("m_t", 1), ("e", 1)] + wall_parameters(self.n_nodes)
+                           + wall_options.wall_option_parameters(self.structure))
 
     def parameter_values(self, setup) -> np.ndarray:
-        return self.parameters.pack(m_t=setup.mass_holdup, e=setup.restitution, **wall_values(setup, self.n_nodes))
+        return self.parameters.pack(m_t=setup.mass_holdup, e=setup.restitution, **wall_values(setup, self.n_nodes),
+                                    **wall_options.wall_option_values(setup, self.structure))
 
     def mesh(self, n_intervals: int, grading: float) -> np.ndarray:
         return mass_mesh(n_intervals, grading)
@@ -112,8 +122,12 @@ class IsotropicFreeSurface(Model):
         rhs = sqrt(pi) / (2.0 * sqrt(2.0)) * transfer.geometric_drive(rule, T0, beta)[0:2]
         J_reg = ca.mtimes(proj, ca.mtimes(J, proj)) + (ca.DM.eye(2) - proj)
         u_tan = ca.solve(J_reg, ca.mtimes(proj, rhs))
+        wall = wall_options.wall_spec(self.structure, P)
+        if wall is not None:  # exact rates: M_t = M_τ = 0 is nonlinear in u; Newton from the linear u (docs/walls.md)
+            u_tan = exact_rates.solve_shear_free_slip(rule, T0, beta, e_w, proj, u_tan, wall)
         u = ca.vertcat(u_tan, 0.0)
-        unit = self.boundary_cls.transfer_rates(rule, 1.0, T0, beta, -u, e_w)
+        unit = (self.boundary_cls.transfer_rates(rule, 1.0, T0, beta, -u, e_w) if wall is None else
+                self.boundary_cls.transfer_rates(rule, 1.0, T0, beta, -u, e_w, wall=wall))
         nu_chi = m_t / unit.M[2]  # (5.13)
         M, F, D = nu_chi * unit.M, nu_chi * unit.F, nu_chi * unit.D
         energy = ca.dot(M, -u) + ca.trace(F) - ca.trace(D)  # (3.3)
@@ -232,6 +246,14 @@ class IsotropicFreeSurface(Model):
         M = out.base["M"]
         return {"slip_t": abs(float(M[0])) / setup.mass_holdup,  # M_t = S_nt = 0
                 "slip_tau": abs(float(M[1])) / setup.mass_holdup}
+
+    def flags(self, out, setup) -> list:
+        """With exact wall rates the slip is a Newton solve inside the base condition (docs/walls.md): flagged
+        if its M_t, M_τ are not at round-off."""
+        if "wall_rates" not in self.structure:
+            return []
+        left = max(self.boundary_diagnostics(out, setup).values())
+        return [f"wall_slip_not_converged: |M_t|/m_t = {left:.2e} after the slip's Newton steps"] if left > 1e-9 else []
 
     def discretisation_error(self, summary: dict, other: dict, setup) -> float:
         """Max relative change of the summary; velocities relative to the largest slip component."""
