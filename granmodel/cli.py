@@ -582,6 +582,56 @@ def _common_options(parser, top: bool = False) -> None:
     parser.add_argument("--version", action="version", version=f"granmodel {__version__}")
 
 
+def cmd_optimise(args) -> int:
+    """One NLP over the --vary inputs and the collocation unknowns (granmodel.studies.design.optimise)."""
+    from granmodel.errors import InputError
+    from granmodel.io import atomic_write_json
+    from granmodel.studies.design import optimise
+
+    def ranges(items, what):
+        out = {}
+        for item in items or []:
+            name, sep, span = item.partition("=")
+            lo, colon, hi = span.partition(":")
+            if not sep or not colon or not name.strip():
+                raise InputError(f"--{what} {item!r}: expected NAME=LO:HI (either side may be empty for no bound)")
+            try:
+                out[name.strip()] = (float(lo) if lo.strip() else None, float(hi) if hi.strip() else None)
+            except ValueError:
+                raise InputError(f"--{what} {item!r}: LO and HI must be numbers") from None
+        return out
+
+    if (args.maximise is None) == (args.minimise is None):
+        raise InputError("optimise: give exactly one of --maximise KEY or --minimise KEY")
+    vary = ranges(args.vary, "vary")
+    if not vary:
+        raise InputError("optimise: give at least one --vary PATH=LO:HI")
+    missing = [k for k, (lo, hi) in vary.items() if lo is None or hi is None]
+    if missing:
+        raise InputError(f"--vary {missing}: a design input needs both bounds")
+    result = optimise(_load(args.config), args.maximise or args.minimise, vary, ranges(args.constrain, "constrain"),
+                      maximise=args.maximise is not None, max_iterations=args.max_iterations,
+                      progress=bool(getattr(args, "verbose", False)))
+    word = "maximum" if result.maximise else "minimum"
+    print(f"  IPOPT: {result.status} ({result.iterations} iterations, {result.evaluations['nlp_rounds']} round(s), "
+          f"{result.evaluations['plain_solves']} plain solves, {result.wall_time_s:.2f} s)")
+    if result.success:
+        for path, value in result.values.items():
+            bound = result.active["bounds"][path]
+            print(f"  {path:28s} {value:14.8g}" + (f"   ({bound} bound binds)" if bound else ""))
+        print(f"  {word} of {result.objective}: {result.objective_value:.10g}  (plain solve: "
+              f"{result.verified_objective:.10g}, error estimate {result.solution.solver.error_estimate})")
+        for key, side in result.active["constraints"].items():
+            print(f"  constraint {key} = {result.outputs[key]:.8g}" + (f" ({side} bound binds)" if side else ""))
+    else:
+        print(f"  no optimum: {result.message or result.status}", file=sys.stderr)
+    for note in result.notes:
+        print(f"  note: {note}")
+    if args.json:
+        atomic_write_json(args.json, result.to_dict())
+    return EXIT_OK if result.success else EXIT_FLAGGED
+
+
 def main(argv=None) -> int:
     common = argparse.ArgumentParser(add_help=False)
     _common_options(common)
@@ -671,6 +721,15 @@ def main(argv=None) -> int:
     p.add_argument("--model", help="one registered model (default: all)")
     p.add_argument("--inputs", action="store_true", help="also the inputs when --model is given")
     p.set_defaults(func=cmd_quantities)
+    p = sub.add_parser("optimise", help="optimal design: one NLP (IPOPT) over --vary inputs with the BVP as constraints")
+    p.add_argument("config")
+    p.add_argument("--maximise", metavar="KEY", help="summary output to maximise (e.g. mass_flow_t)")
+    p.add_argument("--minimise", metavar="KEY", help="summary output to minimise")
+    p.add_argument("--vary", action="append", metavar="PATH=LO:HI", help="design input and its bounds; repeatable")
+    p.add_argument("--constrain", action="append", metavar="KEY=LO:HI", help="output bounds (a side may be empty)")
+    p.add_argument("--max-iterations", type=int, default=200, help="IPOPT iterations at most per round")
+    p.add_argument("--json", help="the result as JSON (kind 'optimum')")
+    p.set_defaults(func=cmd_optimise)
     from granmodel.dem.cli import add_commands as add_dem_commands  # dem, compare (LAMMPS only when run)
 
     add_dem_commands(sub)
