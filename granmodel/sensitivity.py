@@ -140,7 +140,7 @@ class ParameterMap:
         """The model's parameter vector with the inputs set to v."""
         return self._p_of(dict(zip(self.paths, np.ravel(v))))
 
-    def _steps(self, path: str, value: float, h: float):
+    def admissible_steps(self, path: str, value: float, h: float):
         """(v − h, v + h) if both are valid inputs, else a one-sided pair inside the admissible range."""
         why = []
 
@@ -161,7 +161,7 @@ class ParameterMap:
         """dp/dv if p is affine in v (second difference at round-off), else None."""
         v0 = _get(self.problem, path)
         h = AFFINE_STEP * (1.0 + abs(v0))
-        lo, hi = self._steps(path, v0, h)
+        lo, hi = self.admissible_steps(path, v0, h)
         mid = 0.5 * (lo + hi)
         p_lo, p_mid, p_hi = (self._p_of({path: x}) for x in (lo, mid, hi))
         scale = 1e-12 * (1.0 + np.abs(p_mid))
@@ -218,7 +218,7 @@ class ParameterMap:
         """(lo, hi, p(lo), p(hi)) of a central difference in a rule-dependent input; InputError if the collision
         rule changes structure (node count) in between (a symmetric array, where the cell's shape changes)."""
         v0 = _get(self.problem, path)
-        lo, hi = self._steps(path, v0, GEOMETRY_STEP * (1.0 + abs(v0)))
+        lo, hi = self.admissible_steps(path, v0, GEOMETRY_STEP * (1.0 + abs(v0)))
         sizes = {ProblemSetup.from_problem(self.problem_with({path: x})).rule.size for x in (lo, v0, hi)}
         if len(sizes) > 1:
             raise InputError(f"'{path}' = {v0:g}: the collision rule changes structure here ({sorted(sizes)} nodes "
@@ -289,17 +289,31 @@ def _as_list(x) -> list:
     return [x] if isinstance(x, str) else list(x)
 
 
+class Build:
+    """A problem's model, compiled collocation problem (from the shared cache), setup and parameter vector: what
+    :class:`granmodel.simulation.Simulation` builds, without the pipeline (which imports the Solution)."""
+
+    def __init__(self, problem, cache=None):
+        from granmodel import registry
+        from granmodel.discretisation.cache import default_cache
+
+        self.problem = problem
+        self.model_cls = registry.models[registry.model_name(problem)]
+        self.setup = ProblemSetup.from_problem(problem)
+        self.model, self.compiled = (default_cache if cache is None else cache).get(self.model_cls, problem,
+                                                                                    self.setup.n_nodes)
+        self.p = ca.DM(self.model.parameter_values(self.setup))
+
+
 class Linearisation:
     """The solved collocation system of a solution with its symbolic outputs: shared by :func:`sensitivity`
     and the finite-difference reference :func:`finite_difference`."""
 
     def __init__(self, solution, outputs, inputs):
-        from granmodel.simulation import Simulation
-
         if not solution.converged or solution.discrete is None:
             raise InputError(f"sensitivities need a converged, thermalised solution (status {solution.status})")
         self.solution, self.outputs, self.inputs = solution, _as_list(outputs), _as_list(inputs)
-        self.sim = sim = Simulation(solution.problem)
+        self.sim = sim = Build(solution.problem)
         d = solution.discrete
         if d.model != sim.model_cls.name or len(d.unknowns) != sim.compiled.n_unknowns \
                 or not np.array_equal(d.mesh, sim.compiled.mesh):
@@ -391,7 +405,7 @@ def finite_difference(solution, output, path: str, step: float, tolerance: float
     names = _as_list(output)
     lin = Linearisation(solution, names, [path])
     v0 = lin.pmap.values0[0]
-    lo, hi = lin.pmap._steps(path, v0, step)
+    lo, hi = lin.pmap.admissible_steps(path, v0, step)
     if lo == v0 or hi == v0:
         raise InputError(f"'{path}' = {v0:g}: v ± {step:g} is not admissible; no central difference")
     opts = solution.problem.solver

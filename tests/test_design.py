@@ -2,7 +2,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from granmodel import grid_sweep, maximise, optimise
 from granmodel.cli import main
@@ -63,7 +62,6 @@ def test_cli_optimise_writes_the_optimum(tmp_path, capsys):
                  "--constrain", "T_base=10000:", "--max-iterations", "60"]) == 2
 
 
-@pytest.mark.slow
 def test_fig638_optimum():
     """Fig 6.38 at Δ_t = .22: θ = 61.18°, mass flow 5.2445 (the thesis's case, granmodel's maximise)."""
     problem = Problem.model_validate(FIG638)
@@ -75,7 +73,6 @@ def test_fig638_optimum():
     assert r.objective_value >= best.objective - 1e-9
 
 
-@pytest.mark.slow
 def test_two_parameter_optimum_matches_a_dense_grid():
     """Maximise the anisotropic mass flow over (θ, ξ_nt): the NLP from (54.74°, 20°) against a grid search
     (a 0.1° × 0.5° grid around the coarse grid's best point, refined by a quadratic fit)."""

@@ -1,14 +1,14 @@
 """Exact sensitivities (granmodel.sensitivity, Solution.sensitivity) against central differences."""
 import numpy as np
 import pytest
-from hypothesis import Phase, given
+from hypothesis import Phase, given, settings
 from hypothesis import strategies as st
 
 from granmodel import InputError, registry
 from granmodel.parameters.problem import Problem
 from granmodel.sensitivity import ParameterMap, finite_difference
 from granmodel.simulation import Simulation, solve
-from tests.conftest import FIG51, solved_settings
+from tests.conftest import FIG51, budget
 
 INPUTS = ("vibration.theta_deg", "vibration.phi_deg", "vibration.phase_nt_deg", "vibration.phase_ntau_deg",
           "vibration.energy", "bed.mass_holdup", "particles.restitution", "boundary.restitution",
@@ -31,7 +31,8 @@ def agree(exact, fd):
     return np.abs(np.asarray(exact) - np.asarray(fd)) / scale
 
 
-@solved_settings(phases=[Phase.explicit, Phase.reuse, Phase.generate])  # solved problems: no shrinking
+@settings(max_examples=budget("cold"), deadline=None,  # two solved problems by default, 30 under "deep"
+          phases=[Phase.explicit, Phase.reuse, Phase.generate])  # solved problems: no shrinking
 @given(theta=st.floats(20.0, 80.0), phi=st.floats(10.0, 80.0), xi_nt=st.floats(10.0, 170.0),
        xi_nta=st.floats(10.0, 170.0), energy=st.floats(1.0, 8.0), m_t=st.floats(2.0, 8.0), e=st.floats(0.7, 0.95),
        path=st.sampled_from(INPUTS))
