@@ -122,7 +122,7 @@ def optimise(problem, objective: str, vary: dict, constraints: dict | None = Non
     current = start
     while True:
         rounds += 1
-        r = _solve_nlp(current, objective, names, vary, constraints, maximise, max_iterations, progress)
+        r = _solve_nlp(current, objective, names, vary, constraints, maximise, max_iterations, progress, rounds)
         iterations += r["iterations"]
         for k in counts:
             counts[k] += r["stats"].get(f"n_call_{k}", 0)
@@ -161,8 +161,11 @@ def optimise(problem, objective: str, vary: dict, constraints: dict | None = Non
         iterations=iterations, evaluations={**counts, "plain_solves": solves, "nlp_rounds": rounds},
         wall_time_s=time.perf_counter() - t0, rounds=rounds, message=r["message"], solution=solution,
         verified_objective=verified, notes=notes)
-    log.info("optimise %s: %s (%s) in %.2f s", objective, "success" if result.success else "FAILED", result.status,
-             result.wall_time_s)
+    log.info("optimise %s: %s (%s), %s; %d IPOPT iterations in %d round%s, %d plain solve%s, %.2f s", objective,
+             "success" if result.success else "FAILED", result.status,
+             ", ".join(f"{q} = {x:.6g}" for q, x in (values or r["values"]).items())
+             + (f", {objective} = {result.objective_value:.8g}" if result.objective_value is not None else ""),
+             iterations, rounds, "" if rounds == 1 else "s", solves, "" if solves == 1 else "s", result.wall_time_s)
     return result
 
 
@@ -189,7 +192,55 @@ class _Warm:
         self.discrete = Discrete(sim.model_cls.name, sim.compiled.mesh.copy(), x, dict(sim.model.structure))
 
 
-def _solve_nlp(start, objective, names, vary, constraints, maximise, max_iterations, progress) -> dict:
+class _Progress(ca.Callback):
+    """IPOPT's iteration callback: one INFO line per iteration (objective, max |R|, the design inputs; the
+    record also carries them as attributes ``design``, ``objective_value``, ``iteration``, ``round``, for a
+    handler that draws the path).  IPOPT calls it at the start and after every iteration, restoration-phase
+    ones included, so its count can exceed the iterations IPOPT reports.  It only reads the iterate and
+    always returns 0 (continue): the optimisation is unchanged."""
+
+    def __init__(self, objective, paths, k, n, ng, factor, round_):
+        ca.Callback.__init__(self)
+        self.objective, self.paths, self.k, self.n, self.ng = objective, paths, k, n, ng
+        self.factor, self.round, self.count = factor, round_, 0
+        self.construct("design_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.k + self.n)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        x = np.asarray(arg[0]).ravel()
+        g = np.asarray(arg[2]).ravel()
+        residual = float(np.max(np.abs(g[:self.n]))) if self.n else 0.0
+        design = dict(zip(self.paths, x[:self.k].tolist()))
+        value = float(arg[1]) * self.factor
+        log.info("optimise round %d, IPOPT iterate %d: %s = %.8g, max |R| = %.1e, %s", self.round, self.count,
+                 self.objective, value, residual, ", ".join(f"{q} = {v:.6g}" for q, v in design.items()),
+                 extra={"design": design, "objective_value": value, "iteration": self.count, "round": self.round})
+        self.count += 1
+        return [0]
+
+
+def _solve_nlp(start, objective, names, vary, constraints, maximise, max_iterations, progress, round_=1) -> dict:
     sim = Simulation(start.problem)
     paths = list(vary)
     pmap = ParameterMap(start.problem, sim.model, paths)
@@ -214,6 +265,10 @@ def _solve_nlp(start, objective, names, vary, constraints, maximise, max_iterati
     opts = {"ipopt.print_level": 5 if progress else 0, "print_time": False, "ipopt.max_iter": max_iterations,
             "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": start.problem.solver.tolerance,
             "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"}
+    monitor = None
+    if log.isEnabledFor(logging.INFO):  # progress lines (the CLI's default level); no callback otherwise
+        monitor = _Progress(objective, paths, k, n, int(g.shape[0]), -1.0 / scale if maximise else 1.0 / scale, round_)
+        opts["iteration_callback"] = monitor
     solver = ca.nlpsol("design", "ipopt", {"x": ca.vertcat(v, X), "f": f, "g": g}, opts)
     w0 = np.concatenate([np.clip(pmap.values0, lbx[:k], ubx[:k]), X0])
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
