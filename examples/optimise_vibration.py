@@ -7,12 +7,18 @@
 3. Sensitivities at the optimum (exact, implicit-function theorem): d(mass flow)/dθ vanishes there.
 
     python examples/optimise_vibration.py          (about 2 minutes on one core)
+    python examples/optimise_vibration.py --gallery docs/gallery/optimise.png
+        (only the figure: a 21 × 19 map of the mass flow over (θ, ξ_nt) with the IPOPT path of case 2 and
+        its optimum; about 1.5 minutes)
 """
+import argparse
+import logging
 import time
 
 import numpy as np
 
 import granmodel as gm
+from granmodel.plotting import plot_grid
 
 CASE = {"closure": "anisotropic", "particles": {"restitution": 0.9}, "bed": {"mass_holdup": 5},
         "boundary": {"kind": "skew", "spacing_t": 0.22, "spacing_alpha": 0.22, "angle_deg": 90, "size_ratio": 1,
@@ -61,5 +67,65 @@ def main():
         print(f"  {out}: " + ", ".join(f"d/d{k.split('.')[-1]} = {v:.3e}" for k, v in row.items()))
 
 
+class _Path(logging.Handler):
+    """Collects the design inputs of every IPOPT iteration from optimise's progress records."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.points = []
+
+    def emit(self, record):
+        if hasattr(record, "design"):
+            self.points.append((record.round, record.design))
+
+
+def gallery(path):
+    problem = gm.Problem.model_validate(CASE)
+    start = problem.replace("vibration.phase_nt_deg", 20.0)
+    vary = {"vibration.theta_deg": (5.0, 89.0), "vibration.phase_nt_deg": (-90.0, 90.0)}
+    logger = logging.getLogger("granmodel.studies.design")
+    handler, level = _Path(), logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        r, t_nlp = timed(gm.optimise, start, "mass_flow_t", vary, constraints={"nu_base": (0.2, None)})
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+    thetas, xis = np.linspace(35, 85, 21), np.linspace(-90, 90, 19)
+    grid, t_grid = timed(gm.grid_sweep, start, {"vibration.theta_deg": list(thetas),
+                                                "vibration.phase_nt_deg": list(xis)}, progress=False)
+    xi = np.array([d["vibration.phase_nt_deg"] for _, d in handler.points])
+    th = np.array([d["vibration.theta_deg"] for _, d in handler.points])
+    outside = int(np.sum((th < thetas[0] - 1.25) | (th > thetas[-1] + 1.25)))
+    nu = grid.array("nu_base")
+    above = nu[-1, len(xis) // 2] >= 0.2  # which side of the contour meets ν(0) >= 0.2
+    fig = plot_grid(grid, "mass_flow_t", title=(
+        "mass flow along t over (θ, ξ_nt): anisotropic, E = 4, Δ_t = Δ_α = .22, ξ_nτ = 90°, φ = 0\n"
+        f"white: the {len(th)} IPOPT iterates from (54.74°, 20°) ({r.iterations} iterations"
+        + (f", {outside} outside the map" if outside else "") + ")\n"
+        f"red: ν(0) = 0.2 (ν(0) ≥ 0.2 {'above' if above else 'below'}); star: the optimum θ = "
+        f"{r.values['vibration.theta_deg']:.2f}°, ξ_nt = {abs(r.values['vibration.phase_nt_deg']):.0f}°, "
+        f"flow {r.objective_value:.4f}"))
+    ax = fig.axes[0]
+    if np.nanmin(nu) < 0.2 < np.nanmax(nu):
+        cs = ax.contour(xis, thetas, nu, levels=[0.2], colors="red", linewidths=0.8)
+        ax.clabel(cs, fmt="ν(0) = 0.2", fontsize=6)
+    ax.plot(xi, th, "-o", color="white", markersize=2.5, linewidth=0.8)
+    ax.plot([r.values["vibration.phase_nt_deg"]], [r.values["vibration.theta_deg"]], "*", color="red", markersize=11,
+            markeredgecolor="white")
+    ax.set_xlim(xis[0] - 5, xis[-1] + 5)
+    ax.set_ylim(thetas[0] - 1.25, thetas[-1] + 1.25)
+    fig.savefig(path, dpi=130)
+    print(f"{path}: optimise {r.iterations} iterations, {len(handler.points)} iterates drawn, {t_nlp:.1f} s; "
+          f"grid {grid.array('mass_flow_t').size} solves, {t_grid:.1f} s")
+
+
 if __name__ == "__main__":
-    main()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gallery", metavar="PNG", help="only draw the gallery figure to PNG")
+    args = parser.parse_args()
+    if args.gallery:
+        gallery(args.gallery)
+    else:
+        main()
