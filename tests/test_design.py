@@ -1,12 +1,23 @@
 """Optimal design as one NLP (granmodel.optimise, granmodel optimise)."""
 import json
+import logging
+from pathlib import Path
 
 import numpy as np
+import pytest
 
 from granmodel import grid_sweep, maximise, optimise
 from granmodel.cli import main
 from granmodel.parameters.problem import Problem
+from granmodel.simulation import solve
 from tests.conftest import FIG51
+
+DRIVEN = Path(__file__).resolve().parents[1] / "examples" / "fig6_driven.yaml"
+THREE = ("vibration.theta_deg", "vibration.phase_nt_deg", "vibration.phi_deg")
+# φ < 0 is outside the configuration's range but the NLP's map is smooth through φ = 0 (the mirror image);
+# with φ ∈ [0, 90] the optimum sits on the bound with zero slope and IPOPT stops short (docs/design.md)
+THREE_BOUNDS = {THREE[0]: (5.0, 89.0), THREE[1]: (-90.0, 90.0), THREE[2]: (-90.0, 90.0)}
+GRID_DOMAIN = {**THREE_BOUNDS, THREE[2]: (0.0, 90.0)}
 
 DRIVEN_ISO = {**FIG51, "vibration": {**FIG51["vibration"], "phase_nt_deg": 0.0, "theta_deg": 40.0}}
 FIG638 = {"closure": "anisotropic", "particles": {"restitution": 0.9}, "bed": {"mass_holdup": 5},
@@ -35,6 +46,23 @@ def test_a_binding_bound_is_reported_with_its_multiplier():
     r = optimise(Problem.model_validate(DRIVEN_ISO), "mass_flow_t", {"vibration.theta_deg": (5.0, 30.0)})
     assert r.success and r.active["bounds"]["vibration.theta_deg"] == "upper"
     assert abs(r.values["vibration.theta_deg"] - 30.0) < 1e-6 and abs(r.multipliers["bounds"]["vibration.theta_deg"]) > 0
+
+
+def test_progress_is_logged_per_iterate_without_changing_the_optimum(caplog):
+    """At INFO, one line per IPOPT iterate (carrying the design inputs) and a summary line; the optimum is
+    the one found without the progress callback."""
+    problem = Problem.model_validate(DRIVEN_ISO)
+    quiet = optimise(problem, "mass_flow_t", {"vibration.theta_deg": (5.0, 85.0)})
+    with caplog.at_level(logging.INFO, logger="granmodel.studies.design"):
+        r = optimise(problem, "mass_flow_t", {"vibration.theta_deg": (5.0, 85.0)})
+    steps = [rec for rec in caplog.records if hasattr(rec, "design")]
+    assert len(steps) >= r.iterations + 1 and steps[0].iteration == 0
+    assert steps[0].design["vibration.theta_deg"] == 40.0  # the start: DRIVEN_ISO
+    assert abs(steps[-1].design["vibration.theta_deg"] - r.values["vibration.theta_deg"]) < 1e-9
+    assert abs(steps[-1].objective_value - r.objective_value) < 1e-9 * abs(r.objective_value)
+    summary = caplog.records[-1].getMessage()
+    assert summary.startswith("optimise mass_flow_t: success (Solve_Succeeded)") and f"{r.iterations} IPOPT" in summary
+    assert r.values == quiet.values and r.iterations == quiet.iterations
 
 
 def test_an_infeasible_design_is_reported_infeasible():
@@ -94,3 +122,105 @@ def test_two_parameter_optimum_matches_a_dense_grid():
     assert abs(theta_grid - r.values["vibration.theta_deg"]) <= 0.1
     assert abs(fine.axes["vibration.phase_nt_deg"][b] - r.values["vibration.phase_nt_deg"]) <= 0.5
     assert abs(f[a, b] - r.objective_value) <= 1e-3 * abs(r.objective_value) and r.objective_value >= f[a, b] - 1e-9
+
+
+def _three_parameter_optimum():
+    start = Problem.from_file(DRIVEN).replace(THREE[1], 20.0).replace(THREE[2], 20.0)
+    return optimise(start, "mass_flow_t", THREE_BOUNDS)
+
+
+def test_three_parameter_optimum_is_fig638_and_beats_its_neighbours():
+    """Max mass flow along t over (θ, ξ_nt, φ) at E = 4 (fig6_driven.yaml) from (54.74°, 20°, 20°): the
+    Fig 6.38 optimum (θ = 61.18°, in-phase, no τ-vibration), and no point 0.1° / 0.5° away flows more."""
+    r = _three_parameter_optimum()
+    assert r.success and r.status == "Solve_Succeeded"
+    th, xi, phi = (r.values[p] for p in THREE)
+    assert abs(th - 61.18) < 0.005 and abs(xi) < 1e-6 and abs(phi) < 1e-6
+    assert abs(r.objective_value - 5.2445) < 5e-5 and abs(r.verified_objective - r.objective_value) < 1e-8
+    base = r.solution.problem
+    for path, step in zip(THREE, (0.1, 0.5, 0.5)):
+        for sign in ((1,) if path == THREE[2] else (-1, 1)):  # φ >= 0 in a configuration
+            s = solve(base.replace(path, r.values[path] + sign * step))
+            assert s.converged and s.summary["mass_flow_t"] < r.objective_value, (path, sign)
+
+
+def _least_energy(closure):
+    problem = Problem.from_file(DRIVEN).replace("closure", closure).replace("vibration.theta_deg", 61.18)
+    r = optimise(problem, "mass_flow_t", {"vibration.energy": (0.25, 4.0)},
+                 constraints={"mass_flow_t": (3.0, None)}, maximise=False)
+    return problem, r
+
+
+@pytest.mark.parametrize("closure", ["anisotropic", "isotropic"])
+def test_least_energy_for_a_required_mass_flow(closure):
+    """The least E with mass_flow_t >= 3 at θ = 61.18°, ξ_nt = 0 (posed as: minimise the flow over E subject
+    to flow >= 3; the flow rises with E): the constraint binds, and 0.1 % less E falls short, 0.1 % more does not."""
+    problem, r = _least_energy(closure)
+    assert r.success and r.active["constraints"]["mass_flow_t"] == "lower"
+    assert r.active["bounds"]["vibration.energy"] is None
+    assert abs(r.objective_value - 3.0) < 1e-8 and abs(r.verified_objective - 3.0) < 1e-6
+    E = r.values["vibration.energy"]
+    below = solve(problem.replace("vibration.energy", E * (1 - 1e-3))).summary["mass_flow_t"]
+    above = solve(problem.replace("vibration.energy", E * (1 + 1e-3))).summary["mass_flow_t"]
+    assert below < 3.0 < above
+
+
+def _refined_peak(grid, bounds):
+    """The best grid point, refined by a parabola through it and its neighbours along each axis (a
+    coordinate on the edge of the grid's domain stays there)."""
+    f = grid.array("mass_flow_t")
+    idx = np.unravel_index(np.nanargmax(f), f.shape)
+    point, values = [], []
+    for axis, path in enumerate(grid.paths):
+        xs, i = np.asarray(grid.axes[path], float), idx[axis]
+        if i in (0, len(xs) - 1):
+            assert xs[i] in bounds[path], f"best point on the edge of the {path} grid"
+            point.append(xs[i])
+            values.append(f[idx])
+            continue
+        sl = list(idx)
+        sl[axis] = slice(i - 1, i + 2)
+        y0, y1, y2 = f[tuple(sl)]
+        h = xs[i] - xs[i - 1]
+        dx = 0.5 * h * (y0 - y2) / (y0 - 2 * y1 + y2)
+        point.append(xs[i] + dx)
+        values.append(y1 - 0.25 * (y0 - y2) * dx / h)
+    return [float(x) for x in point], float(max(values)), [float(grid.axes[p][i]) for p, i in zip(grid.paths, idx)]
+
+
+@pytest.mark.slow
+def test_three_parameter_optimum_matches_a_dense_grid():
+    """(θ, ξ_nt, φ): a 9 × 7 × 7 grid, then 11 × 5 × 5 (0.5° × 2.5° × 2.5°) around its best point, refined;
+    the NLP agrees within 0.1° and 0.1 % and is no lower."""
+    r = _three_parameter_optimum()
+    assert r.success
+    problem = Problem.from_file(DRIVEN)
+    coarse = grid_sweep(problem, {THREE[0]: list(np.linspace(40, 80, 9)), THREE[1]: list(np.linspace(-60, 60, 7)),
+                                  THREE[2]: list(np.linspace(0, 60, 7))}, progress=False)
+    _, _, c = _refined_peak(coarse, GRID_DOMAIN)
+    axes = {}
+    for path, centre, step, n in zip(THREE, c, (0.5, 2.5, 2.5), (5, 2, 2)):
+        xs = centre + step * np.arange(-n, n + 1)
+        lo, hi = GRID_DOMAIN[path]
+        axes[path] = list(xs + max(lo - xs[0], 0.0) - max(xs[-1] - hi, 0.0))
+    point, value, _ = _refined_peak(grid_sweep(problem, axes, progress=False), GRID_DOMAIN)
+    for path, x in zip(THREE, point):
+        assert abs(x - r.values[path]) <= 0.1, path
+    assert abs(value - r.objective_value) <= 1e-3 * abs(r.objective_value)
+    assert r.objective_value >= value - 1e-6 * abs(value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("closure", ["anisotropic", "isotropic"])
+def test_least_energy_matches_a_grid(closure):
+    """The least E against a 0.05-step grid in E (interpolated between the points that bracket flow = 3):
+    within 0.1 %."""
+    problem, r = _least_energy(closure)
+    assert r.success
+    energies = list(np.round(np.arange(0.25, 4.0001, 0.05), 2))
+    flow = grid_sweep(problem, {"vibration.energy": energies}, progress=False).array("mass_flow_t")
+    assert np.all(np.diff(flow) > 0)  # the flow rises with E: the least E is where flow = 3
+    i = int(np.argmax(flow >= 3.0))
+    assert 0 < i
+    E = energies[i - 1] + (3.0 - flow[i - 1]) * (energies[i] - energies[i - 1]) / (flow[i] - flow[i - 1])
+    assert abs(r.values["vibration.energy"] - E) <= 1e-3 * E
