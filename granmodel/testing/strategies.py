@@ -150,8 +150,7 @@ def _array_family(model: type[BaseModel], family: str):
     * skew: a general array (centrosymmetric only).
     The other fields are drawn as by :func:`model_strategy`; the no-touch condition filters the draws.
     """
-    others = {(f.alias or n): field_strategy(f, {"restitution": SENSIBLE["restitution"],
-                                                 "size_ratio": SENSIBLE["size_ratio"]}, n)
+    others = {(f.alias or n): field_strategy(f, BOUNDARY_RANGES, n)
               for n, f in model.model_fields.items() if n not in ARRAY_FIELDS}
     gap = st.floats(-0.95, 0.3)  # wider gaps mostly violate the no-touch condition (3.59)–(3.61)
     angle = st.floats(5.0, 85.0)
@@ -190,6 +189,13 @@ def array_families(boundary_cls) -> dict | None:
     return {family: _array_family(boundary_cls.Parameters, family) for family in ARRAY_FAMILIES}
 
 
+#: Drawn boundaries keep the thesis's wall rates: the plugin checks are about a boundary's geometry and the
+#: framework's invariants, and an exact or phase-resolved wall (docs/walls.md, tests/test_walls.py) is a
+#: far larger build (a harmonic wall with up to 256 phases exhausted 24 GB in the model checks).
+WALL_DEFAULTS = {"rates": st.just("thesis"), "wall_motion": st.just("gaussian"), "phase_points": st.just(16)}
+BOUNDARY_RANGES = {"restitution": SENSIBLE["restitution"], "size_ratio": SENSIBLE["size_ratio"], **WALL_DEFAULTS}
+
+
 def boundaries_of(boundary_cls):
     """Valid parameters of one boundary class (registered or not); for general arrays every family of
     :func:`array_families` is drawn (uniform draws of α, Δ_t, Δ_α would almost never give α = 90°, Δ_t = Δ_α
@@ -197,8 +203,7 @@ def boundaries_of(boundary_cls):
     families = array_families(boundary_cls)
     if families:
         return st.one_of(*families.values())
-    return model_strategy(boundary_cls.Parameters,
-                          {"restitution": SENSIBLE["restitution"], "size_ratio": SENSIBLE["size_ratio"]})
+    return model_strategy(boundary_cls.Parameters, BOUNDARY_RANGES)
 
 
 def boundaries(kind: str | None = None):
