@@ -34,8 +34,10 @@ class BoundaryParameters(BaseModel):
     wall_motion: Literal["gaussian", "harmonic"] = Field("gaussian", description=(
         "the floor's velocity with rates 'exact': 'gaussian' (statistical, covariance β, (3.24)) or 'harmonic' "
         "(the deterministic single-frequency orbit of covariance β, rates averaged over its phase; docs/walls.md)"))
-    phase_points: int = Field(16, ge=4, le=256, description=(
-        "phases of the harmonic wall's average (periodic trapezoidal rule); used with wall_motion 'harmonic'"))
+    phase_points: int = Field(16, ge=4, le=64, description=(
+        "phases of the harmonic wall's average (periodic trapezoidal rule); used with wall_motion 'harmonic'; "
+        "at most 64: the build grows linearly (isotropic Fig 5.1 case: 16 phases 1.0 GB and 27 s, 32 phases "
+        "1.8 GB and 51 s), and 16 already converge the driven case to 1e-11"))
 
     @model_validator(mode="after")
     def _harmonic_needs_exact(self):
