@@ -160,7 +160,7 @@ def run_case(name: str, label: str, changes: dict, dem: dict, work: Path, quick:
 
 # --- markdown -----------------------------------------------------------------------------------
 
-def _num(x: float, digits: int = 3) -> str:
+def _num(x: float, digits: int = 4) -> str:
     if x is None or not math.isfinite(x):
         return "—"
     if abs(x) < 1e-10:  # a symmetric drive's flow: round-off
@@ -182,7 +182,8 @@ def _pm(d: dict | None) -> str:
 def _rel(dem: dict | None, t) -> str:
     if not dem or t is None or abs(t) < 1e-8:
         return ""
-    return f"{(dem['value'] - t) / abs(t):+.0%}"
+    r = (dem["value"] - t) / abs(t)
+    return f"{r:+.1%}" if abs(r) < 0.1 else f"{r:+.0%}"
 
 
 def _cell(case: dict, key: str, closures) -> str:
@@ -251,6 +252,10 @@ def main(argv=None) -> int:
     from granmodel.dem.engine import import_lammps
 
     import_lammps()  # fails early, with the install command, when the extra is missing
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    if not (work / ".gitignore").exists():  # restart files and logs: never to be committed
+        (work / ".gitignore").write_text("*\n")
     out_json, out_md = Path(args.output + ".json"), Path(args.output + ".md")
     previous = {}
     if out_json.exists():
