@@ -623,9 +623,20 @@ def test_the_console_script_prints_no_traceback_and_documents_exit_codes(tmp_pat
 
 
 @pytest.mark.slow
-def test_the_deep_isotropic_bed_with_an_infinite_error_estimate_is_flagged_and_strict(tmp_path):
-    """The reported case: m_t = 200 was 'converged' with error_estimate: Infinity in its JSON."""
-    sol = solve(Problem.model_validate({**FIG51, "bed": {**FIG51["bed"], "mass_holdup": 200}}))
+def test_the_deep_isotropic_bed_with_an_infinite_error_estimate_is_flagged_and_strict(tmp_path, monkeypatch):
+    """The reported case: m_t = 200 was 'converged' with error_estimate: Infinity in its JSON.
+
+    Since the half-mesh start is packed from the fine collocation polynomials, the half-mesh solve of this
+    bed converges and its estimate is finite and below target (checked first); the unavailable estimate
+    (a half-mesh solve that fails) is then forced, to check that it is still flagged and written strictly."""
+    from granmodel.simulation import Simulation
+
+    deep = Problem.model_validate({**FIG51, "bed": {**FIG51["bed"], "mass_holdup": 200}})
+    sol = solve(deep)
+    assert sol.status == "converged" and sol.solver.error_estimate <= deep.solver.target_error
+    assert sol.solver.mesh_intervals == 256  # refined three times
+    monkeypatch.setattr(Simulation, "_error_estimate", lambda self, out, summary: float("inf"))
+    sol = solve(deep)
     assert sol.converged and sol.status == "flagged"
     sol.to_json(tmp_path / "deep.json")
     data = strict_loads((tmp_path / "deep.json").read_text())
