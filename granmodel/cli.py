@@ -642,7 +642,7 @@ def main(argv=None) -> int:
     _add_parser = sub.add_parser
 
     def add_parser(name, **kwargs):  # every command: the shared options, the exit codes in its help
-        return _add_parser(name, parents=[common], epilog=EXIT_CODES, conflict_handler="resolve",
+        return _add_parser(name, parents=[common], epilog=EXIT_CODES,
                            formatter_class=argparse.RawDescriptionHelpFormatter, **kwargs)
 
     sub.add_parser = add_parser

@@ -171,7 +171,6 @@ def add_commands(subparsers) -> None:
     p.add_argument("--stiffness", type=float, help="dem.stiffness: k_n in ρ_p σ² g")
     p.add_argument("--fresh", action="store_true", help="ignore a checkpoint in --out and start again")
     p.add_argument("--mpi", type=int, metavar="N", help="run on N MPI ranks (the mpich wheel's mpiexec; default serial)")
-    p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_dem)
     p = subparsers.add_parser("compare", help="theory against a finished DEM run: table, JSON and PNG")
     p.add_argument("config")
