@@ -525,7 +525,7 @@ def _classify(exc: BaseException) -> tuple:
     """(exit code, message, hint) of an exception that ended a command."""
     from pydantic import ValidationError
 
-    from granmodel.errors import InputError, NoSteadyStateError, NotConvergedError, OutputError
+    from granmodel.errors import GranmodelError, InputError, NoSteadyStateError, NotConvergedError, OutputError
 
     name = type(exc).__name__
     if isinstance(exc, KeyboardInterrupt):
@@ -540,6 +540,10 @@ def _classify(exc: BaseException) -> tuple:
         if str(exc).startswith(("cannot read config", "cannot parse config")):
             return EXIT_INPUT, str(exc), "check the path and the YAML / JSON / TOML syntax of the config"
         return EXIT_INPUT, str(exc), HINTS.get(name, HINTS["InputError"])
+    if isinstance(exc, GranmodelError) and isinstance(exc, ImportError):  # an optional part not installed
+        return EXIT_INPUT, str(exc), "install the optional extra the message names (README, 'Set-up')"
+    if isinstance(exc, GranmodelError) and not isinstance(exc, (ValueError, KeyError, OSError)):
+        return EXIT_FLAGGED, str(exc), "the run failed: see the message (and the messages printed above it)"
     if isinstance(exc, OSError):
         where = f": {exc.filename}" if exc.filename else ""
         return EXIT_IO, f"{exc.strerror or exc}{where}", HINTS["OutputError"]

@@ -368,3 +368,14 @@ def test_importing_granmodel_does_not_touch_the_matplotlib_backend():
     code = ("import matplotlib; before = matplotlib.get_backend(); import granmodel, granmodel.cli, "
             "granmodel.solution; assert matplotlib.get_backend() == before, matplotlib.get_backend()")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_a_missing_optional_part_and_a_failed_run_are_not_internal_errors():
+    from granmodel.cli import EXIT_FLAGGED, EXIT_INPUT, _classify
+    from granmodel.dem.engine import LammpsUnavailableError
+    from granmodel.errors import GranmodelError
+
+    code, message, hint = _classify(LammpsUnavailableError('LAMMPS is not installed: pip install "granmodel[dem]"'))
+    assert code == EXIT_INPUT and "pip install" in message and "internal" not in message and "extra" in hint
+    code, message, _ = _classify(GranmodelError("the MPI run on 2 ranks failed (mpiexec exit code 1)"))
+    assert code == EXIT_FLAGGED and "internal" not in message
