@@ -38,7 +38,6 @@ def _logit(newton, zeta, y, lam):
     raise AssertionError("Newton on P_33 did not converge")
 
 
-@pytest.mark.slow
 def test_solve_bvp_reproduces_the_driven_anisotropic_solution():
     problem = Problem.model_validate({**FIG51, "closure": "anisotropic"}).replace("vibration.phase_nt_deg", 0.0)
     sim = Simulation(problem)

@@ -24,7 +24,6 @@ def test_failed_isotropic_guess_is_reported_not_raised(starved):
         assert o.name in sol.summary
 
 
-@pytest.mark.slow
 def test_deep_dissipative_anisotropic_bed_reports_where_it_stopped():
     """m_t = 200, e = .5: the isotropic guess fails at m_t = 200 (it stops at ≈ 141); the anisotropic m_t
     continuation then stops at ≈ 29 — reported, not raised (it used to end in RuntimeError)."""

@@ -128,7 +128,6 @@ def test_oracle_quadrature_converged():
     assert projected_area_identity(array_rule(0.3, 0.1, 60, 1.0), 0.3, 0.1, 60) < 1e-13
 
 
-@pytest.mark.slow
 def test_oracle_bvp_converged():
     """The oracle's BVP error, by refinement: solve_bvp tolerance 1e-9 vs 1e-10 (flat wall and
     square array; measured ≤ 6e-13) and, for the nearly packed bed solved at 1e-8, 1e-7 vs 1e-8

@@ -622,7 +622,6 @@ def test_the_console_script_prints_no_traceback_and_documents_exit_codes(tmp_pat
         assert f"\n  {code} " in helped.stdout
 
 
-@pytest.mark.slow
 def test_the_deep_isotropic_bed_with_an_infinite_error_estimate_is_flagged_and_strict(tmp_path, monkeypatch):
     """The reported case: m_t = 200 was 'converged' with error_estimate: Infinity in its JSON.
 
