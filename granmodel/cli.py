@@ -32,9 +32,10 @@ def _keys(summary) -> list:
     return SUMMARY_KEYS[:-1] + extra + SUMMARY_KEYS[-1:]
 
 
-def _si_text(sol, key) -> str:
-    """'= 0.0835 m/s' for a summary key the problem can make dimensional, else ''."""
-    si = sol.summary_si().get(key)
+def _si_text(si_summary: dict, key) -> str:
+    """'= 0.0835 m/s' for a summary key the problem can make dimensional (in ``si_summary``,
+    :meth:`Solution.summary_si`), else ''."""
+    si = si_summary.get(key)
     if si is None or not np.isfinite(si.magnitude) or f"{si.units:~P}" in ("", "°"):
         return ""
     return f"   = {si.magnitude:.6g} {si.units:~P}"
@@ -48,14 +49,15 @@ def _print_summary(sol) -> None:
               f"{rho}):")
     else:
         print("  dimensionless: lengths σ, velocities (σg)^½, temperatures σg (set particles.diameter_m for SI)")
+    si_summary = sol.summary_si()
     for key in _keys(sol.summary):
         value = sol.summary[key]
         text = f"{value:.6g}" if isinstance(value, float) else str(value)
-        print(f"  {key:13s} {text:>12s}{_si_text(sol, key) if key != 'converged' else ''}")
+        print(f"  {key:13s} {text:>12s}{_si_text(si_summary, key) if key != 'converged' else ''}")
     rep = sol.solver
     print(f"  solver: {rep.method}, {rep.iterations} iterations, residual {rep.residual:.2e}, "
           f"{rep.mesh_intervals}x{rep.degree} mesh, error estimate {rep.error_estimate}, {rep.wall_time_s:.3f} s")
-    for flag in sol.flags + [n for n in sol.limit_notes if n not in sol.flags]:
+    for flag in sol.reported_flags:
         print(f"  flag: {flag}")
     print(f"  status: {sol.status}")
 
@@ -265,9 +267,9 @@ def _write_study(result, args) -> None:
 
 
 def _write_netcdf(result, path) -> None:
-    from granmodel.io import atomic_write_bytes
+    from granmodel.io import atomic_write_netcdf
 
-    atomic_write_bytes(path, bytes(result.to_xarray().to_netcdf(engine="scipy")))
+    atomic_write_netcdf(path, result.to_xarray())
 
 
 def cmd_sweep(args) -> int:

@@ -227,6 +227,11 @@ def atomic_write_text(path, text: str, encoding: str = "utf-8") -> Path:
     return atomic_write_bytes(path, text.encode(encoding))
 
 
+def atomic_write_netcdf(path, dataset) -> Path:
+    """An :class:`xarray.Dataset` as NetCDF 3 (through scipy: no netCDF4 library needed), atomically."""
+    return atomic_write_bytes(path, bytes(dataset.to_netcdf(engine="scipy")))
+
+
 def atomic_write_json(path, data, indent: int | None = 1) -> Path:
     """Replace ``path`` by strict JSON of ``data`` (non-finite numbers as null, annotated)."""
     return atomic_write_text(path, dumps_strict(data, indent) + "\n")

@@ -14,14 +14,15 @@ import numpy as np
 
 from granmodel.io import (
     NON_FINITE_NOTE,
-    atomic_write_bytes,
     atomic_write_json,
+    atomic_write_netcdf,
     atomic_write_text,
     collapse,
     envelope,
     read_result,
     strict,
 )
+from granmodel.version import __version__
 
 #: Statuses of a :class:`Solution` (``solution.status``), the same strings in JSON and sweep tables.
 STATUSES = ("converged", "flagged", "not_converged", "compact")
@@ -124,6 +125,12 @@ class Solution:
                              f"at {self.solver.mesh_intervals} intervals (solver.max_mesh_intervals = "
                              f"{opts.max_mesh_intervals})")
         return notes
+
+    @property
+    def reported_flags(self) -> list:
+        """The flags as every output reports them: the model's own, then the :attr:`limit_notes` not
+        among them."""
+        return list(self.flags) + [n for n in self.limit_notes if n not in self.flags]
 
     @classmethod
     def failed(cls, problem, model: str, exc: BaseException, wall_time_s: float = 0.0) -> "Solution":
@@ -255,7 +262,7 @@ class Solution:
             "solver": solver,
         })
         data, paths = strict(data)
-        flags = list(self.flags) + [n for n in self.limit_notes if n not in self.flags]
+        flags = self.reported_flags
         if paths:
             why = ("the solve did not converge" if not self.converged else
                    "the half-mesh solve of the error estimate did not converge" if paths == ["solver.error_estimate"]
@@ -361,15 +368,15 @@ class Solution:
         attrs = {"granmodel_kind": "solution", "model": self.model, "status": self.status,
                  "converged": int(self.converged), "units_system": units,
                  "problem": json.dumps(strict_problem), "solver": json.dumps(solver),
-                 "flags": json.dumps(list(self.flags) + [n for n in self.limit_notes if n not in self.flags]),
+                 "flags": json.dumps(self.reported_flags),
                  "summary_text": json.dumps({k: v for k, v in self.summary.items() if isinstance(v, str)}),
-                 "granmodel_version": envelope("solution", {})["granmodel_version"]}
+                 "granmodel_version": __version__}
         return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
     def to_netcdf(self, path) -> None:
         """Write :meth:`to_xarray` (dimensionless) as NetCDF 3 (through scipy), atomically;
         :meth:`from_netcdf` reads it back."""
-        atomic_write_bytes(path, bytes(self.to_xarray().to_netcdf(engine="scipy")))
+        atomic_write_netcdf(path, self.to_xarray())
 
     @classmethod
     def from_netcdf(cls, path) -> "Solution":

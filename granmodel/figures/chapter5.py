@@ -173,7 +173,7 @@ def _sweep_figure(out: Path, fig: SweepFigure, config, progress: bool, done: dic
             curves.append({"y": np.where(ok, table[key], np.nan), "output": output, "label": name, "style": style,
                            "color": f"C{index if len(fig.series) > 1 else j}"})
         data[label] = {**{k: v.tolist() for k, v in table.items()},
-                       "flags": [s.flags + [n for n in s.limit_notes if n not in s.flags] for s in result.solutions]}
+                       "flags": [s.reported_flags for s in result.solutions]}
         if result.interrupted:
             raise KeyboardInterrupt
     stem = f"fig{fig.number.replace('.', '_')}"

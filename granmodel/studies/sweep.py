@@ -22,6 +22,7 @@ from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
 from granmodel.solution import Solution
 from granmodel.solvers.newton import NewtonSolver
+from granmodel.version import __version__
 
 log = logging.getLogger(__name__)
 
@@ -71,12 +72,8 @@ class SweepResult:
     def table(self) -> dict:
         """Column per numeric summary key (NaN where a point lacks it, e.g. a failed point) plus the
         swept values, ``converged`` (bool) and ``status`` (str)."""
-        keys = []
-        for s in self.solutions:
-            keys += [k for k, v in s.summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
-                     and k not in keys]
         out = {self.path: np.asarray(self.done, float)}
-        for k in keys:
+        for k in _numeric_keys(self.solutions):
             out[k] = np.array([s.summary.get(k, np.nan) for s in self.solutions], dtype=float)
         out["converged"] = np.array([bool(s.converged) for s in self.solutions], dtype=bool)
         out["status"] = np.array(self.statuses, dtype=object)
@@ -144,8 +141,7 @@ class SweepResult:
         frame = pd.DataFrame(columns, index=pd.Index(table[self.path], name=self.path))
         frame["converged"] = table["converged"].astype(bool)
         frame["status"] = list(table["status"])
-        frame["flags"] = ["; ".join(list(s.flags) + [n for n in s.limit_notes if n not in s.flags])
-                          for s in self.solutions]
+        frame["flags"] = ["; ".join(s.reported_flags) for s in self.solutions]
         frame.attrs["units"] = units_of
         return frame
 
@@ -167,7 +163,7 @@ class SweepResult:
         ds.attrs.update(granmodel_kind="sweep", field=self.path, units_system=units,
                         problem=json.dumps(None if self.problem is None else
                                            self.problem.model_dump(mode="json", by_alias=True)),
-                        granmodel_version=envelope("sweep", {})["granmodel_version"])
+                        granmodel_version=__version__)
         return ds
 
     def to_csv(self, path, units: str = "dimensionless") -> None:
@@ -194,7 +190,7 @@ def _point_record(value, sol: Solution) -> dict:
 
     record, _ = strict({"value": value, "status": sol.status, "model": sol.model, "summary": sol.summary,
                         "solver": asdict(sol.solver)})
-    record["flags"] = list(sol.flags) + [n for n in sol.limit_notes if n not in sol.flags]
+    record["flags"] = sol.reported_flags
     return record
 
 
@@ -219,6 +215,19 @@ def _point_solution(problem: Problem | None, path, record: dict) -> Solution:
         declared = (cls.summary_outputs, cls.profile_outputs)
     return Solution(target, record["model"], summary, SolverReport(**solver), list(record["flags"]),
                     profiles={}, identities={}, outputs_declared=declared)
+
+
+def _is_number(value) -> bool:
+    """A numeric summary value (not a boolean such as ``converged``, not a string such as ``state``)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _numeric_keys(solutions) -> list:
+    """The numeric summary keys of ``solutions``, in order of first appearance."""
+    keys = []
+    for sol in solutions:
+        keys += [k for k, v in sol.summary.items() if _is_number(v) and k not in keys]
+    return keys
 
 
 def _declared(solutions, key):
@@ -413,25 +422,21 @@ class GridResult:
 
     def array(self, key: str, units: str = "dimensionless") -> np.ndarray:
         """Summary ``key`` on the grid (shape :attr:`shape`; NaN where a point failed or was not reached)."""
+        return self._column(key, units)[0]
+
+    def _column(self, key: str, units: str):
+        """(:meth:`array`, its unit) of summary ``key`` in ``units``."""
         flat = np.full(int(np.prod(self.shape)), np.nan)
         values = [s.summary.get(key, np.nan) for s in self.solutions]
-        values = [v if isinstance(v, (int, float)) and not isinstance(v, bool) else np.nan for v in values]
-        if units != "dimensionless":
-            values, _ = _convert_column(values, self.output(key), self.solutions, units)
+        values = [v if _is_number(v) else np.nan for v in values]
+        values, unit = _convert_column(values, self.output(key), self.solutions, units)
         flat[:len(values)] = values
-        return flat.reshape(self.shape)
+        return flat.reshape(self.shape), unit
 
     def status_array(self) -> np.ndarray:
         """Status strings on the grid ('not_run' where the run stopped first)."""
         flat = np.array(self.statuses + ["not_run"] * (int(np.prod(self.shape)) - len(self.solutions)), dtype=object)
         return flat.reshape(self.shape)
-
-    def _keys(self) -> list:
-        keys = []
-        for sol in self.solutions:
-            keys += [k for k, v in sol.summary.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
-                     and k not in keys]
-        return keys
 
     def to_xarray(self, units: str = "dimensionless"):
         """An N-D :class:`xarray.Dataset` with one dimension per swept path and one variable per summary
@@ -441,14 +446,13 @@ class GridResult:
         import xarray as xr
 
         data_vars = {}
-        for key in self._keys():
+        for key in _numeric_keys(self.solutions):
             out = self.output(key)
-            _, unit = _convert_column([np.nan] * len(self.solutions), out, self.solutions, units) \
-                if out is not None else (None, "1")
+            values, unit = self._column(key, units)
             attrs = {"units": unit}
             if out is not None:
                 attrs.update(long_name=out.long_name, symbol=out.symbol, scale=out.scale)
-            data_vars[key] = (self.paths, self.array(key, units), attrs)
+            data_vars[key] = (self.paths, values, attrs)
         status = self.status_array()
         data_vars["status"] = (self.paths, status.astype(str))
         data_vars["converged"] = (self.paths, np.vectorize(lambda s: s in ("converged", "flagged", "compact"),
@@ -457,7 +461,7 @@ class GridResult:
         return xr.Dataset(data_vars, coords=coords, attrs={
             "granmodel_kind": "grid", "units_system": units, "paths": json.dumps(self.paths),
             "problem": json.dumps(None if self.problem is None else self.problem.model_dump(mode="json", by_alias=True)),
-            "granmodel_version": envelope("grid", {})["granmodel_version"]})
+            "granmodel_version": __version__})
 
     def to_dataframe(self, units: str = "dimensionless"):
         """The grid as a long table: a row per point (MultiIndex of the swept paths)."""
