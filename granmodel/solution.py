@@ -292,7 +292,6 @@ class Solution:
         solver report, flags and the declared outputs of its model (when that model is installed).
         It holds no discrete state: :meth:`evaluate` and :meth:`local_state` need a re-solve
         (``granmodel.solve(loaded.problem)``) and say so."""
-        from granmodel import registry
         from granmodel.parameters.problem import Problem
 
         problem = Problem.model_validate(data["problem"])
@@ -306,12 +305,8 @@ class Solution:
                 solver[key] = float("nan")
         report = SolverReport(**solver)
         flags = [f for f in data.get("flags", []) if not f.startswith(NON_FINITE_FLAG)]
-        declared = ((), ())
-        if data["model"] in registry.models:
-            model_class = registry.models[data["model"]]
-            declared = (model_class.summary_outputs, model_class.profile_outputs)
         return cls(problem, data["model"], summary, report, flags, outputs=None, discrete=None, profiles=profiles,
-                   identities=identities, outputs_declared=declared)
+                   identities=identities, outputs_declared=declared_outputs(data["model"]))
 
     @classmethod
     def from_json(cls, path) -> "Solution":
@@ -431,3 +426,14 @@ class Solution:
 
 
 NON_FINITE_FLAG = "non_finite:"
+
+
+def declared_outputs(model: str) -> tuple:
+    """(summary outputs, profile outputs) declared by the registered model ``model``; empty for a model
+    that is not installed (a loaded result still has its values, without long names or scales)."""
+    from granmodel import registry
+
+    if model not in registry.models:
+        return (), ()
+    model_class = registry.models[model]
+    return model_class.summary_outputs, model_class.profile_outputs

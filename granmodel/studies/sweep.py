@@ -20,7 +20,7 @@ from granmodel.errors import GranmodelError, InputError
 from granmodel.io import atomic_write_json, atomic_write_text, envelope, read_result, strict
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
-from granmodel.solution import Solution
+from granmodel.solution import Solution, declared_outputs
 from granmodel.solvers.newton import NewtonSolver
 from granmodel.version import __version__
 
@@ -209,10 +209,7 @@ def _point_solution(problem: Problem | None, path, record: dict) -> Solution:
     for key in ("residual",):
         if solver.get(key) is None:
             solver[key] = float("nan")
-    declared = ((), ())
-    if record["model"] in registry.models:
-        cls = registry.models[record["model"]]
-        declared = (cls.summary_outputs, cls.profile_outputs)
+    declared = declared_outputs(record["model"])
     return Solution(target, record["model"], summary, SolverReport(**solver), list(record["flags"]),
                     profiles={}, identities={}, outputs_declared=declared)
 
