@@ -1,7 +1,7 @@
 """Slow DEM validation (issue 13): LAMMPS runs of the Fig 5.1 bed against the kinetic theory.
 
     python benchmarks/dem_validation.py                 # every case, serial, one run at a time (~1.5-2 h)
-    python benchmarks/dem_validation.py --extra         # and the ξ_nt = 0 frequency series
+    python benchmarks/dem_validation.py --extra         # and the ξ_nt = 0, ±90° frequency series
     python benchmarks/dem_validation.py --only theta0_E4_f5 --only theta0_E1_f5
     python benchmarks/dem_validation.py --list
 
@@ -57,10 +57,15 @@ CASES = [
     ("theta54_nt0_f5_cont", "θ = 54.74°, ξ_nt = 0, continued", {**TILTED, NT: 0.0},
      {"frequency": 5.0, "continue_from": "theta54_nt0_f5"}),
 ]
-# the issue's wording puts the frequency series on the driven ξ_nt = 0 case; run with --extra
+# the issue's frequency series (driven ξ_nt = 0 and elliptical ξ_nt = ±90° at the same β); run with --extra
 EXTRA = [
     ("theta54_nt0_f3", "θ = 54.74°, ξ_nt = 0, frequency 3", {**TILTED, NT: 0.0}, {"frequency": 3.0}),
     ("theta54_nt0_f8", "θ = 54.74°, ξ_nt = 0, frequency 8", {**TILTED, NT: 0.0}, {"frequency": 8.0}),
+    # the elliptical orbit at the same β and two more frequencies (amplitudes × 5/3 and × 5/8): the issue's
+    # orbit-sense conveying against the amplitude; the reversed orbit at frequency 8 checks the sign there
+    ("theta54_nt+90_f3", "θ = 54.74°, ξ_nt = +90°, frequency 3", {**TILTED, NT: 90.0}, {"frequency": 3.0}),
+    ("theta54_nt+90_f8", "θ = 54.74°, ξ_nt = +90°, frequency 8", {**TILTED, NT: 90.0}, {"frequency": 8.0}),
+    ("theta54_nt-90_f8", "θ = 54.74°, ξ_nt = −90°, frequency 8", {**TILTED, NT: -90.0}, {"frequency": 8.0}),
 ]
 
 # (key, label, theories that define it) for the tables
@@ -226,7 +231,7 @@ def markdown(cases: list[dict]) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", action="append", help="run only this case (repeatable); see --list")
-    ap.add_argument("--extra", action="store_true", help="also the ξ_nt = 0 frequency series")
+    ap.add_argument("--extra", action="store_true", help="also the ξ_nt = 0 and ±90° frequency series")
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--work", default=str(ROOT / "benchmarks" / "dem_runs"), help="run folders (default %(default)s)")
     ap.add_argument("--output", default=str(ROOT / "benchmarks" / "dem_validation"),

@@ -39,11 +39,36 @@ class BoundaryParameters(BaseModel):
         "at most 64: the build grows linearly (isotropic Fig 5.1 case: 16 phases 1.0 GB and 27 s, 32 phases "
         "1.8 GB and 51 s), and 16 already converge the driven case to 1e-11"))
 
+    amplitude: Literal["none", "leading"] = Field("none", description=(
+        "finite amplitude of the floor's orbit: 'none' (the wall depends on β only) or 'leading' (first order in "
+        "the displacement X/σ: the contact point rides with the floor, so ρχ, T and u at contact are taken at the "
+        "displaced height, docs/walls.md §3); 'leading' needs wall_motion 'harmonic' and a harmonic vibration "
+        "(frequency and amplitudes), and density_gradient, temperature_gradient"))
+    density_gradient: float | None = Field(None, allow_inf_nan=False, ge=-100.0, le=100.0, description=(
+        "κ = ∂ln(νχ)/∂z at the floor, in 1/σ, for amplitude 'leading' (from a solution: "
+        "granmodel.boundaries.options.floor_gradients; self-consistent: ...options.self_consistent_amplitude)"))
+    temperature_gradient: float | None = Field(None, allow_inf_nan=False, ge=-100.0, le=100.0, description=(
+        "λ = ∂ln T/∂z at the floor, in 1/σ, for amplitude 'leading' (as density_gradient)"))
+
     @model_validator(mode="after")
     def _harmonic_needs_exact(self):
         if self.wall_motion == "harmonic" and self.rates != "exact":
             raise ValueError("wall_motion 'harmonic' needs rates 'exact' (the thesis's rates are an expansion in "
                              "the slip, which the floor's velocity at a phase is not small against)")
+        if self.amplitude == "leading":
+            if self.wall_motion != "harmonic":
+                raise ValueError("boundary.amplitude 'leading' needs wall_motion 'harmonic' (and rates 'exact'): a "
+                                 "Gaussian wall has no orbit, hence no displacement")
+            missing = [n for n in ("density_gradient", "temperature_gradient") if getattr(self, n) is None]
+            if missing:
+                raise ValueError(f"boundary.amplitude 'leading' needs boundary.{' and boundary.'.join(missing)} "
+                                 "(∂ln(νχ)/∂z and ∂ln T/∂z at the floor, 1/σ; from a solution with "
+                                 "granmodel.boundaries.options.floor_gradients, docs/walls.md §3)")
+        else:
+            given = [n for n in ("density_gradient", "temperature_gradient") if getattr(self, n) is not None]
+            if given:
+                raise ValueError(f"boundary.{given[0]} is used only with boundary.amplitude 'leading' "
+                                 f"(amplitude is '{self.amplitude}')")
         return self
 
 

@@ -34,6 +34,14 @@ Two walls (:class:`WallSpec`):
   trapezoidal rule is the Gauss rule of the circle (exact for trigonometric polynomials of degree
   < P), and converges exponentially for these analytic integrands.
 
+A harmonic wall with ``displacement`` (``boundary.amplitude: leading``, docs/walls.md §3) adds the leading
+finite-amplitude correction: the floor's displacement X(φ) = c cos φ + d sin φ (X' = W/ω) carries the contact
+point x(φ) + σ̄k with it, so the mean fields of (3.26)–(3.28) are taken at a height shifted by X_n(φ):
+ρχ → ρχ(1 + κ X_n), K → K(1 + λ X_n), and the mean velocity at the contact δ → δ + X_n ∂u/∂x_3 (κ = ∂ln(ρχ)/∂x_3,
+λ = ∂ln T/∂x_3 at the floor, ``gradients``).  Each node's moments are expanded to first order in X_n with
+∂E_n/∂μ = n E_{n−1} (E_0 = Φ(a)) and ∂E_n/∂s = n(n−1) s E_{n−2} (E_{−1} = φ(a)/s) (Stein's lemma), so the
+correction is exactly linear in the amplitude at fixed velocity orbit.
+
 Everything is CasADi (``erf``), so Jacobians stay exact.  Φ(a) = ½(1 + erf(a/√2)) loses relative
 accuracy only for a ≪ −5 (about 1e-8 at a = −5), far below the slips met in practice.
 """
@@ -62,6 +70,10 @@ class WallSpec:
     orbit: tuple | None = None
     phase_points: int = 16
     orbit_rank: int = 2  # 1: a straight-line orbit (b = 0), averaged on half the phases (W(φ) = W(2π − φ))
+    # the finite-amplitude correction (docs/walls.md §3): the floor's displacement X(φ) = c cos φ + d sin φ
+    # in σ, (c, d), and the floor's gradients (κ, λ) = (∂ln(ρχ)/∂x_3, ∂ln T/∂x_3) in 1/σ; None: no correction
+    displacement: tuple | None = None
+    gradients: tuple | None = None
 
 
 def gaussian_positive_moments(mu, s):
@@ -108,27 +120,37 @@ def harmonic_orbit(beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _nodes(rule, spec: WallSpec):
-    """(k (n × 3), ω (n), W (n × 3) or None) of the stacked nodes."""
+    """(k (n × 3), ω (n), W (n × 3) or None, X_n (n) or None) of the stacked nodes."""
     r = _arrays(rule)
     k = rule_directions(rule)
     if spec.motion == "gaussian":
-        return k, r.weights, None
+        if spec.displacement is not None:
+            raise ValueError("the finite-amplitude correction needs the harmonic wall (a Gaussian wall has no orbit)")
+        return k, r.weights, None, None
     if spec.motion != "harmonic":
         raise ValueError(f"unknown wall motion {spec.motion!r} (gaussian or harmonic)")
     a, b = (_casadi(x) for x in spec.orbit)
     P = int(spec.phase_points)
-    if spec.orbit_rank <= 1:  # W = a cos φ is even in φ: the shifted P-point trapezoid on [0, 2π) folds onto
-        P //= 2               # the P/2 points φ_p = π(p + ½)/(P/2) of [0, π] (Gauss–Chebyshev in cos φ)
+    moving = spec.displacement is not None
+    # W = a cos φ is even in φ: the shifted P-point trapezoid on [0, 2π) folds onto the P/2 points
+    # φ_p = π(p + ½)/(P/2) of [0, π] (Gauss–Chebyshev in cos φ); not with a displacement (X is odd there)
+    fold = spec.orbit_rank <= 1 and not moving
+    if fold:
+        P //= 2
         phases = [pi * (p + 0.5) / P for p in range(P)]
     else:
         phases = [2.0 * pi * p / P for p in range(P)]
-    ks, ws, Ws = [], [], []
+    if moving:
+        c, d = (_casadi(x) for x in spec.displacement)
+    ks, ws, Ws, Xs = [], [], [], []
     for phase in phases:
-        Wp = ca.cos(phase) * ca.vec(a) + (0.0 if spec.orbit_rank <= 1 else ca.sin(phase)) * ca.vec(b)
+        Wp = ca.cos(phase) * ca.vec(a) + (0.0 if fold else ca.sin(phase)) * ca.vec(b)
         ks.append(k)
         ws.append(r.weights / P)
         Ws.append(ca.repmat(Wp.T, k.shape[0], 1))
-    return ca.vertcat(*ks), ca.vertcat(*ws), ca.vertcat(*Ws)
+        if moving:
+            Xs.append(ca.repmat(ca.cos(phase) * c[2] + ca.sin(phase) * d[2], k.shape[0], 1))
+    return ca.vertcat(*ks), ca.vertcat(*ws), ca.vertcat(*Ws), (ca.vertcat(*Xs) if moving else None)
 
 
 def _outer_sum(w, X, Y):
@@ -140,7 +162,7 @@ def _state(rule, T, beta, slip, Khat, velocity_gradient, contact_distance, spec)
     beta, v = _casadi(beta), ca.vec(_casadi(slip))
     K = T * ca.DM.eye(3) + (ca.DM.zeros(3, 3) if Khat is None else _casadi(Khat))
     du = ca.DM.zeros(3) if velocity_gradient is None else ca.vec(_casadi(velocity_gradient))
-    k, w, W = _nodes(rule, spec)
+    k, w, W, Xn = _nodes(rule, spec)
     n = k.shape[0]
     beta_w = beta if spec.motion == "gaussian" else ca.DM.zeros(3, 3)
     G = K + beta_w
@@ -149,7 +171,25 @@ def _state(rule, T, beta, slip, Khat, velocity_gradient, contact_distance, spec)
     if W is not None:
         vj = vj + W
     mu = ca.sum2(vj * k)
-    return k, w, W, K, G, beta_w, vj, mu, s
+    return k, w, W, Xn, du, K, G, beta_w, vj, mu, s
+
+
+def amplitude_moments(Xn, k, du, mu, s, e1, e2, e3, gradients):
+    """First-order changes (ΔE1 in the Stein term, ΔE2, ΔE3) of each node's moments when the contact point rides
+    with the floor's displacement X_n (docs/walls.md §3): ρχ(1 + κ X_n), K(1 + λ X_n) (so δs = ½ λ X_n s) and
+    δ + X_n ∂u/∂x_3 (so δμ = −X_n k·∂u/∂x_3), with ∂E_n/∂μ = n E_{n−1}, ∂E_n/∂s = n(n−1) s E_{n−2}
+    (E_0 = Φ(a), E_{−1} = φ(a)/s).  The Stein term −(1+e_w) E1 (K k kᵀ + k kᵀ K) carries K itself, hence the
+    extra λ X_n E1 in ΔE1."""
+    kappa, lam = gradients[0], gradients[1]
+    a = mu / s
+    cdf = 0.5 * (1.0 + ca.erf(a / sqrt(2.0)))
+    pdf = ca.exp(-0.5 * a * a) / sqrt(2.0 * pi)
+    ds = 0.5 * lam * Xn * s
+    dmu = -Xn * ca.mtimes(k, du)
+    de1 = kappa * Xn * e1 + pdf * ds + cdf * dmu + lam * Xn * e1
+    de2 = kappa * Xn * e2 + 2.0 * s * cdf * ds + 2.0 * e1 * dmu
+    de3 = kappa * Xn * e3 + 6.0 * s * e1 * ds + 3.0 * e2 * dmu
+    return de1, de2, de3
 
 
 def exact_transfer_rates(rule, nu_chi, T, beta, slip, e_w, Khat=None, velocity_gradient=None,
@@ -158,17 +198,24 @@ def exact_transfer_rates(rule, nu_chi, T, beta, slip, e_w, Khat=None, velocity_g
 
     Same arguments as :func:`granmodel.boundaries.transfer.transfer_rates`; ``spec`` selects the
     Gaussian or the harmonic wall."""
-    k, w, W, K, G, beta_w, vj, mu, s = _state(rule, T, beta, slip, Khat, velocity_gradient, contact_distance,
-                                              spec)
+    k, w, W, Xn, du, K, G, beta_w, vj, mu, s = _state(rule, T, beta, slip, Khat, velocity_gradient,
+                                                      contact_distance, spec)
     e1, e2, e3 = gaussian_positive_moments(mu, s)
     c = 1.0 + e_w
+    e1s = e1  # the Stein term's weight
+    if Xn is not None:  # finite amplitude, first order in X_n (docs/walls.md §3)
+        de1, de2, de3 = amplitude_moments(Xn, k, du, mu, s, e1, e2, e3, spec.gradients)
+        e1s, e2, e3 = e1 + de1, e2 + de2, e3 + de3
+        vj = vj - ca.mtimes(Xn, du.T)  # v_j − X_n ∂u/∂x_3: the contact's mean velocity at the displaced height
     M = c * ca.mtimes(k.T, w * e2)
-    S1 = _outer_sum(w * e1, k, k)
+    S1 = _outer_sum(w * e1s, k, k)
     F = c * (ca.mtimes(beta_w, S1) + ca.mtimes(S1, beta_w))
     if W is not None:
         MW = _outer_sum(w * e2, k, W)
         F = F + 0.5 * c * (MW + MW.T)
     Vk = _outer_sum(w * e2, vj, k)
+    if Xn is not None:  # Σ ω (E2 + ΔE2)(v_j − X_n ∂u/∂x_3) kᵀ to first order: add back ΔE2 X_n ∂u/∂x_3
+        Vk = Vk + _outer_sum(w * de2 * Xn, ca.repmat(du.T, k.shape[0], 1), k)
     GS = ca.mtimes(G, S1)
     D = 0.5 * c * (-c * _outer_sum(w * e3, k, k) + 2.0 * (GS + GS.T) + Vk + Vk.T)
     return TransferRates(nu_chi * M, nu_chi * F, nu_chi * D)
@@ -178,11 +225,18 @@ def tangential_momentum(rule, T, beta, u_tan, e_w, spec: WallSpec):
     """(M_t, M_τ) and their Jacobian with respect to (u_t, u_τ) for the slip v = −u of a bed at rest in n
     (Chapter 5: no K̂, no velocity gradient): dE2/dμ = 2 E1, dμ/du = −k."""
     u = ca.vertcat(u_tan, 0.0)
-    k, w, W, K, G, beta_w, vj, mu, s = _state(rule, T, beta, -u, None, None, 1.0, spec)
-    e1, e2, _ = gaussian_positive_moments(mu, s)
+    k, w, W, Xn, du, K, G, beta_w, vj, mu, s = _state(rule, T, beta, -u, None, None, 1.0, spec)
+    e1, e2, e3 = gaussian_positive_moments(mu, s)
     c = 1.0 + e_w
+    slope = 2.0 * e1  # dE2/dμ
+    if Xn is not None:  # + X_n(κ E2 + λ s² Φ(a)) (amplitude_moments without ∂u/∂x_3); d/dμ: X_n(2κ E1 + λ s φ(a))
+        kappa, lam = spec.gradients[0], spec.gradients[1]
+        a = mu / s
+        pdf = ca.exp(-0.5 * a * a) / sqrt(2.0 * pi)
+        e2 = e2 + amplitude_moments(Xn, k, du, mu, s, e1, e2, e3, spec.gradients)[1]
+        slope = slope + Xn * (2.0 * kappa * e1 + lam * s * pdf)
     M = c * ca.mtimes(k.T, w * e2)
-    J = -2.0 * c * _outer_sum(w * e1, k, k)
+    J = -c * _outer_sum(w * slope, k, k)
     return M[0:2], J[0:2, 0:2]
 
 

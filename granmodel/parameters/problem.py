@@ -186,6 +186,20 @@ class Problem(InputModel):
                              "gravity and particles.diameter_m)")
         return self
 
+    @model_validator(mode="after")
+    def _amplitude_needs_harmonic_vibration(self):
+        """boundary.amplitude 'leading' needs the floor's displacement, which only a harmonic vibration defines."""
+        if getattr(self.boundary, "amplitude", "none") == "none":
+            return self
+        if self.vibration.kind != "harmonic":
+            raise ValueError(f"boundary.amplitude '{self.boundary.amplitude}' needs the floor's displacement in σ, "
+                             f"which only a harmonic vibration (frequency_hz, amplitudes) defines; a "
+                             f"{self.vibration.kind} vibration gives β only (use amplitude 'none', docs/walls.md §3)")
+        if (self.vibration.multiplier_t, self.vibration.multiplier_tau) != (1, 1):
+            raise ValueError("boundary.amplitude 'leading' needs one frequency (vibration.multiplier_t = "
+                             "multiplier_tau = 1): the harmonic wall is a single-frequency orbit")
+        return self
+
     def beta(self) -> np.ndarray:
         """β = B/(σg), 3×3 in (t, τ, n)."""
         return self.vibration.beta(self.particles, self.bed.gravity_m_s2)

@@ -192,7 +192,8 @@ def array_families(boundary_cls) -> dict | None:
 #: Drawn boundaries keep the thesis's wall rates: the plugin checks are about a boundary's geometry and the
 #: framework's invariants, and an exact or phase-resolved wall (docs/walls.md, tests/test_walls.py) is a
 #: far larger build (a harmonic wall with up to 256 phases exhausted 24 GB in the model checks).
-WALL_DEFAULTS = {"rates": st.just("thesis"), "wall_motion": st.just("gaussian"), "phase_points": st.just(16)}
+WALL_DEFAULTS = {"rates": st.just("thesis"), "wall_motion": st.just("gaussian"), "phase_points": st.just(16),
+                 "amplitude": st.just("none"), "density_gradient": st.none(), "temperature_gradient": st.none()}
 BOUNDARY_RANGES = {"restitution": SENSIBLE["restitution"], "size_ratio": SENSIBLE["size_ratio"], **WALL_DEFAULTS}
 
 
