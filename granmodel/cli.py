@@ -619,7 +619,8 @@ def cmd_optimise(args) -> int:
                       maximise=args.maximise is not None, max_iterations=args.max_iterations,
                       progress=bool(getattr(args, "verbose", False)))
     word = "maximum" if result.maximise else "minimum"
-    print(f"  IPOPT: {result.status} ({result.iterations} iterations, {result.evaluations['nlp_rounds']} round(s), "
+    print(f"  IPOPT ({'reduced space' if result.method == 'reduced' else 'one NLP'}): {result.status} "
+          f"({result.iterations} iterations, {result.evaluations['nlp_rounds']} round(s), "
           f"{result.evaluations['plain_solves']} plain solves, {result.wall_time_s:.2f} s)")
     if result.success:
         for path, value in result.values.items():
@@ -629,6 +630,8 @@ def cmd_optimise(args) -> int:
               f"{result.verified_objective:.10g}, error estimate {result.solution.solver.error_estimate})")
         for key, side in result.active["constraints"].items():
             print(f"  constraint {key} = {result.outputs[key]:.8g}" + (f" ({side} bound binds)" if side else ""))
+        for key, side in result.active.get("geometry", {}).items():  # the reduced method's no-touch condition
+            print(f"  geometry {key} = {result.outputs[key]:.3g}" + (" (binds: the no-touch limit)" if side else ""))
     else:
         print(f"  no optimum: {result.message or result.status}", file=sys.stderr)
     for note in result.notes:
@@ -727,7 +730,8 @@ def main(argv=None) -> int:
     p.add_argument("--model", help="one registered model (default: all)")
     p.add_argument("--inputs", action="store_true", help="also the inputs when --model is given")
     p.set_defaults(func=cmd_quantities)
-    p = sub.add_parser("optimise", help="optimal design: one NLP (IPOPT) over --vary inputs with the BVP as constraints")
+    p = sub.add_parser("optimise", help="optimal design: one NLP (IPOPT) over --vary inputs with the BVP as constraints "
+                       "(floor geometry: the BVP solved per design point, IPOPT on the reduced problem)")
     p.add_argument("config")
     p.add_argument("--maximise", metavar="KEY", help="summary output to maximise (e.g. mass_flow_t)")
     p.add_argument("--minimise", metavar="KEY", help="summary output to minimise")

@@ -67,6 +67,28 @@ def statistical_beta(values: dict) -> ca.SX:
     return ca.vertcat(*[ca.horzcat(*[v[i] * v[j] * c[i][j] for j in range(3)]) for i in range(3)])
 
 
+def replace_all(problem, values: dict):
+    """``problem`` with every {path: value} of ``values`` set (comma-separated paths tied, as in
+    :meth:`granmodel.parameters.problem.Problem.replace`) and validated once: the geometry's validators check
+    one field against another (e.g. the no-touch condition of a spacing against the size ratio), so setting
+    the fields one at a time could reject a valid combination on the way."""
+    if len(values) <= 1:
+        out = problem
+        for path, value in values.items():
+            out = out.replace(path, float(value))
+        return out
+    data = problem.model_dump(by_alias=True)
+    for path, value in values.items():
+        for one in path.split(","):
+            node, keys = data, one.strip().split(".")
+            for key in keys[:-1]:
+                node = node.get(key) if isinstance(node, dict) else None
+            if not isinstance(node, dict) or keys[-1] not in node:
+                problem.replace(one.strip(), float(value))  # raises the UnknownFieldError naming the nearest path
+            node[keys[-1]] = float(value)
+    return type(problem).model_validate(data)
+
+
 def _get(problem, path: str) -> float:
     node = problem
     for key in path.split(",")[0].strip().split("."):
@@ -99,7 +121,7 @@ class ParameterMap:
         self.values0 = np.array([_get(problem, p) for p in self.paths])
         self.setup0 = ProblemSetup.from_problem(problem)
         self.p0 = np.asarray(model.parameter_values(self.setup0), float).ravel()
-        self.methods, self.groups = {}, []
+        self.methods, self.groups, self.difference_notes = {}, [], {}
         statistical = getattr(problem.vibration, "kind", "") == "statistical"
         beta_paths = [p for p in self.paths if statistical and p.startswith("vibration.")
                       and p.split(".", 1)[1] in STATISTICAL_FIELDS]
@@ -122,15 +144,16 @@ class ParameterMap:
 
     # --- numeric parameter vectors ------------------------------------------------------------------
     def problem_with(self, values: dict):
-        """The problem with ``values`` ({path: value}) set (validated)."""
-        out = self.problem
-        for path, value in values.items():
-            out = out.replace(path, float(value))
-        return out
+        """The problem with ``values`` ({path: value}) set together and validated once (:func:`replace_all`)."""
+        return replace_all(self.problem, values)
 
     def _p_of(self, values: dict) -> np.ndarray:
         setup = ProblemSetup.from_problem(self.problem_with(values))
-        p = np.asarray(self.model.parameter_values(setup), float).ravel()
+        try:
+            p = np.asarray(self.model.parameter_values(setup), float).ravel()
+        except ValueError as exc:  # e.g. a rule with more nodes than this build holds
+            raise InputError(f"{values}: the collision rule changes structure here and no longer fits this build "
+                             f"({exc})") from exc
         if p.shape != self.p0.shape:
             raise InputError(f"{values}: the parameter vector changes size ({p.size} vs {self.p0.size}): the "
                              "collision rule no longer fits this build")
@@ -214,15 +237,39 @@ class ParameterMap:
                 # (sums over the rule's nodes, invariant to the order of the nodes): difference_pair
         return J
 
-    def difference_pair(self, path: str):
+    def difference_pair(self, path: str, one_sided: bool = False):
         """(lo, hi, p(lo), p(hi)) of a central difference in a rule-dependent input; InputError if the collision
-        rule changes structure (node count) in between (a symmetric array, where the cell's shape changes)."""
+        rule changes structure (node count) in between (a symmetric array, where the cell's shape changes).
+        ``one_sided``: there, a one-sided pair (v, v + h) or (v − h, v) on the side where the rule keeps the
+        node count of v (a first-order difference, said in :attr:`difference_notes`) if there is one.  A pair
+        not centred at v (one-sided, or next to the edge of the admissible inputs, :meth:`admissible_steps`)
+        is recorded in :attr:`difference_notes`."""
         v0 = _get(self.problem, path)
-        lo, hi = self.admissible_steps(path, v0, GEOMETRY_STEP * (1.0 + abs(v0)))
-        sizes = {ProblemSetup.from_problem(self.problem_with({path: x})).rule.size for x in (lo, v0, hi)}
+        h = GEOMETRY_STEP * (1.0 + abs(v0))
+        lo, hi = self.admissible_steps(path, v0, h)
+
+        def size(x):
+            return ProblemSetup.from_problem(self.problem_with({path: x})).rule.size
+        n0 = size(v0)
+        sizes = {size(x) for x in (lo, hi)} | {n0}
         if len(sizes) > 1:
-            raise InputError(f"'{path}' = {v0:g}: the collision rule changes structure here ({sorted(sizes)} nodes "
-                             f"within ±{GEOMETRY_STEP:g}): the outputs are not differentiable in it at this point")
+            why = (f"'{path}' = {v0:g}: the collision rule changes structure here ({sorted(sizes)} nodes "
+                   f"within ±{GEOMETRY_STEP:g})")
+            if not one_sided:
+                raise InputError(f"{why}: the outputs are not differentiable in it at this point")
+            for a, b in ((v0, v0 + h), (v0 - h, v0)):
+                try:
+                    if size(a) == n0 and size(b) == n0:
+                        lo, hi = a, b
+                        break
+                except (ValidationError, ValueError, InputError):
+                    continue
+            else:
+                raise InputError(f"{why} on both sides: no one-sided difference keeps the rule of this point")
+            self.difference_notes[path] = f"{why}: one-sided difference on [{lo:.9g}, {hi:.9g}] (first order)"
+        elif abs(0.5 * (lo + hi) - v0) > 1e-3 * h:
+            self.difference_notes[path] = (f"'{path}' = {v0:g} at the edge of the admissible inputs: difference "
+                                           f"on [{lo:.9g}, {hi:.9g}], centred {0.5 * (lo + hi) - v0:+.1e} off v")
         return lo, hi, self._p_of({path: lo}), self._p_of({path: hi})
 
     @property
@@ -249,7 +296,7 @@ class ParameterMap:
             else:
                 raise InputError(f"'{g.paths[0]}' changes the collision rule, whose nodes are not a smooth function "
                                  "of the geometry (docs/design.md): it has sensitivities (Solution.sensitivity) but "
-                                 "cannot be a design variable of optimise")
+                                 "cannot be a design variable of optimise's one NLP (its reduced method takes the geometry)")
         return p
 
     def check_expression(self, v) -> float:
@@ -363,9 +410,11 @@ def symbolic_outputs(model, compiled, evaluator, names) -> ca.Function:
     return ca.Function("outputs", [X, p], [ca.vertcat(*[exprs[n] for n in names])])
 
 
-def sensitivity(solution, outputs, inputs) -> Sensitivity:
+def sensitivity(solution, outputs, inputs, one_sided: bool = False) -> Sensitivity:
     """d(summary ``outputs``)/d(numeric ``inputs``) of ``solution`` by the implicit-function theorem (module
-    docstring); ``outputs``, ``inputs``: a key/path or lists of them."""
+    docstring); ``outputs``, ``inputs``: a key/path or lists of them.  ``one_sided``: where the collision
+    rule changes its node count within the central step of a geometry input, difference on the side that
+    keeps it (first order; said in ``notes`` and ``methods``) instead of refusing (the default)."""
     lin = Linearisation(solution, outputs, inputs)
     sim, X0, p0 = lin.sim, lin.X0, lin.p0
     r, J = sim.compiled.residual_and_jacobian(X0, ca.DM(p0))
@@ -377,7 +426,7 @@ def sensitivity(solution, outputs, inputs) -> Sensitivity:
     for g in lin.pmap.groups:
         if g.kind == "difference":  # R and O differenced along the rule (docs/design.md)
             k = lin.inputs.index(g.paths[0])
-            lo, hi, p_lo, p_hi = lin.pmap.difference_pair(g.paths[0])
+            lo, hi, p_lo, p_hi = lin.pmap.difference_pair(g.paths[0], one_sided=one_sided)
             Rp[:, k] = (np.asarray(sim.compiled.residual(X0, p_hi)).ravel()
                         - np.asarray(sim.compiled.residual(X0, p_lo)).ravel()) / (hi - lo)
             Op_direct[:, k] = (np.asarray(lin.output_function(X0, p_hi)).ravel()
@@ -389,8 +438,10 @@ def sensitivity(solution, outputs, inputs) -> Sensitivity:
     grads = ca.Function("grads", [Xs, ps], [ca.jacobian(O, Xs), ca.jacobian(O, ps)])
     OX, Op = (np.asarray(ca.DM(g)) for g in grads(X0, p0))
     matrix = OX @ dX + Op @ dp + Op_direct
-    notes = [f"{k}: {v}" for k, v in lin.pmap.methods.items()]
-    return Sensitivity(lin.outputs, lin.inputs, matrix, lin.values, dict(lin.pmap.methods),
+    notes = [f"{k}: {v}" for k, v in lin.pmap.methods.items()] + list(lin.pmap.difference_notes.values())
+    methods = {k: v + (f" ({lin.pmap.difference_notes[k]})" if k in lin.pmap.difference_notes else "")
+               for k, v in lin.pmap.methods.items()}
+    return Sensitivity(lin.outputs, lin.inputs, matrix, lin.values, methods,
                        float(np.max(np.abs(r))), notes)
 
 

@@ -1,4 +1,6 @@
-"""Optimal design as one NLP (granmodel.optimise, granmodel optimise)."""
+"""Optimal design as one NLP (granmodel.optimise, granmodel optimise), and in the reduced space for the
+floor geometry (granmodel.studies.reduced)."""
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -6,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granmodel import grid_sweep, maximise, optimise
+from granmodel import InputError, grid_sweep, maximise, optimise
 from granmodel.cli import main
 from granmodel.parameters.problem import Problem
+from granmodel.sensitivity import replace_all
 from granmodel.simulation import solve
 from tests.conftest import FIG51
 
@@ -224,3 +227,158 @@ def test_least_energy_matches_a_grid(closure):
     assert 0 < i
     E = energies[i - 1] + (3.0 - flow[i - 1]) * (energies[i] - energies[i - 1]) / (flow[i] - flow[i - 1])
     assert abs(r.values["vibration.energy"] - E) <= 1e-3 * E
+
+
+# --- the floor geometry as design variables: the reduced-space method (granmodel.studies.reduced) ---------------
+ISO_SQUARE = {**DRIVEN_ISO, "boundary": {"kind": "square", "spacing_t": 0.0, "size_ratio": 1.0, "restitution": 0.9}}
+GEOMETRY = {"vibration.theta_deg": (20.0, 85.0), "boundary.size_ratio": (1.0, 2.0)}
+NU_MAX = 0.25  # the isotropic bed's ν(0) rises with θ and r, and so does its flow: the constraint binds
+
+
+def _geometry_optimum():
+    return optimise(Problem.model_validate(ISO_SQUARE), "mass_flow_t", GEOMETRY, constraints={"nu_base": (None, NU_MAX)})
+
+
+def test_geometry_optimum_agrees_with_a_brute_force_search():
+    """Max flow over (θ, r) with ν(0) <= 0.25 (isotropic, square array Δ_t = 0): the reduced method's optimum
+    is no lower than any feasible point of a 2.5° × 0.1 grid, lies in the best grid point's cell, and is the
+    point of the binding constraint found by bisection in θ of plain solves on its r (the upper bound)."""
+    r = _geometry_optimum()
+    assert r.success and r.method == "reduced" and r.status == "Solve_Succeeded"
+    assert r.active["constraints"]["nu_base"] == "upper" and abs(r.outputs["nu_base"] - NU_MAX) < 1e-8
+    assert r.active["bounds"]["boundary.size_ratio"] == "upper" and r.active["geometry"]["no_touch_margin"] is None
+    assert r.solution.converged and abs(r.verified_objective - r.objective_value) <= 1e-5 * r.objective_value
+    problem = Problem.model_validate(ISO_SQUARE)
+    thetas, ratios = list(np.linspace(20.0, 85.0, 27)), list(np.linspace(1.0, 2.0, 11))
+    g = grid_sweep(problem, {"vibration.theta_deg": thetas, "boundary.size_ratio": ratios}, progress=False)
+    flow = np.where(g.array("nu_base") <= NU_MAX, g.array("mass_flow_t"), np.nan)
+    i, j = np.unravel_index(np.nanargmax(flow), flow.shape)
+    assert np.nanmax(flow) <= r.objective_value * (1 + 1e-6)
+    th, ratio = r.values["vibration.theta_deg"], r.values["boundary.size_ratio"]
+    assert abs(thetas[i] - th) <= 2.5 and abs(ratios[j] - ratio) <= 0.1
+    lo, hi = thetas[i], thetas[i] + 2.5  # ν(θ) rises: bisect ν(θ) = 0.25 on r = 2 from the grid's bracket
+    at = problem.replace("boundary.size_ratio", ratio)
+    assert solve(at.replace("vibration.theta_deg", lo)).summary["nu_base"] < NU_MAX
+    assert solve(at.replace("vibration.theta_deg", hi)).summary["nu_base"] > NU_MAX
+    prev = None
+    while hi - lo > 1e-4:
+        mid = 0.5 * (lo + hi)
+        prev = solve(at.replace("vibration.theta_deg", mid), warm_start=prev)
+        lo, hi = (mid, hi) if prev.summary["nu_base"] < NU_MAX else (lo, mid)
+    assert abs(th - 0.5 * (lo + hi)) < 0.01
+    assert abs(prev.summary["mass_flow_t"] - r.objective_value) <= 1e-5 * r.objective_value
+
+
+@pytest.mark.parametrize("closure", ["isotropic", "anisotropic"])
+def test_the_reduced_gradient_is_a_central_difference_of_plain_solves(closure):
+    """The gradient IPOPT is given (θ, Δ_t, r at once: exact in θ, the rule's part differenced) against central
+    differences (Richardson, h and h/2) of the objective and constraint at solves of the same discretisation;
+    the no-touch margin's gradient against its closed form for a square array."""
+    from granmodel.studies.reduced import _Evaluator
+
+    problem = Problem.model_validate({**ISO_SQUARE, "closure": closure}).replace("solver.tolerance", 1e-12)
+    paths = ["vibration.theta_deg", "boundary.spacing_t", "boundary.size_ratio"]
+    v0 = np.array([50.0, 0.1, 1.4])
+    start = solve(replace_all(problem, dict(zip(paths, v0))))
+    ev = _Evaluator(start.problem.replace("solver.error_estimate", False), paths, ["mass_flow_t", "nu_base"], start)
+    J, dm = ev.jacobian(v0)
+
+    def value(v):
+        entry = ev.at(v)
+        assert entry["ok"], entry["error"]
+        return entry["values"]
+
+    for k, h in enumerate((0.02, 2e-3, 2e-3)):
+        def central(step):
+            e = np.zeros(3)
+            e[k] = step
+            return (value(v0 + e) - value(v0 - e)) / (2 * step)
+        fd = (4 * central(h / 2) - central(h)) / 3
+        assert np.all(np.abs(J[:, k] - fd) <= 1e-5 * np.maximum(np.abs(fd), 1e-3)), (paths[k], J[:, k], fd)
+    assert abs(J[0, 1]) > 0.1 and abs(J[0, 2]) > 0.1  # the geometry does move the flow
+    assert np.allclose(dm, [0.0, -1 / np.sqrt(2), 0.5 / np.sqrt(1 + 2 * 1.4)], rtol=1e-6, atol=1e-9)
+    assert ev.sensitivities == 1  # one sensitivity at v0; the differences are plain solves
+
+
+def test_an_infeasible_geometry_constraint_is_reported_infeasible():
+    """No size ratio in [1, 2] gives ν(0) >= 0.5 here (ν(0) ≈ 0.2): IPOPT's status, no optimum."""
+    r = optimise(Problem.model_validate(ISO_SQUARE), "mass_flow_t", {"boundary.size_ratio": (1.0, 2.0)},
+                 constraints={"nu_base": (0.5, None)}, max_iterations=100)
+    assert r.method == "reduced" and not r.success
+    assert r.values is None and r.objective_value is None and r.solution is None and r.verified_objective is None
+    assert r.status in ("Infeasible_Problem_Detected", "Restoration_Failed") and r.message.startswith("infeasible")
+    assert r.last_iterate and r.outputs["nu_base"] < 0.5
+
+
+def test_the_no_touch_limit_is_a_constraint_of_the_geometry():
+    """Max flow over (Δ_t, r) at θ = 60° on the anisotropic bed, which flows faster on wider gaps: the optimum
+    sits on the no-touch limit Δ_t = √(r + 1/2) − 1 (not a box bound), a valid input, the margin binding."""
+    problem = Problem.from_file(DRIVEN).replace("boundary.spacing_alpha", None).replace("vibration.theta_deg", 60.0)
+    r = optimise(problem, "mass_flow_t", {"boundary.spacing_t": (-0.5, 0.5), "boundary.size_ratio": (1.0, 2.0)})
+    assert r.success and r.method == "reduced"
+    ratio, spacing = r.values["boundary.size_ratio"], r.values["boundary.spacing_t"]
+    assert r.active["geometry"]["no_touch_margin"] == "lower" and r.active["bounds"]["boundary.size_ratio"] == "lower"
+    assert 0 < r.outputs["no_touch_margin"] < 1e-6 and abs(spacing - (np.sqrt(ratio + 0.5) - 1)) < 1e-6
+    inside = solve(replace_all(problem, {"boundary.spacing_t": spacing - 1e-3, "boundary.size_ratio": ratio}),
+                   warm_start=r.solution)
+    assert inside.summary["mass_flow_t"] < r.objective_value
+
+
+def test_a_refused_geometry_gradient_fails_clearly_and_a_one_sided_one_is_said():
+    """At α = 90° a skew array's rule has another node count than at α < 90° (and α > 90° is not an input):
+    no gradient in α there, an InputError, not a silent number.  Where the count changes on one side only
+    (forced here), the one-sided difference keeps the rule of the point, agrees with the central one to
+    first order, and says so; the default refuses it."""
+    import granmodel.sensitivity as sens
+    from granmodel.studies.reduced import _Evaluator
+
+    skew = {**ISO_SQUARE, "boundary": {"kind": "skew", "spacing_t": 0.1, "spacing_alpha": 0.1, "angle_deg": 90.0,
+                                       "size_ratio": 1.0, "restitution": 0.9}}
+    start = solve(Problem.model_validate(skew))
+    ev = _Evaluator(start.problem.replace("solver.error_estimate", False), ["boundary.angle_deg"], ["mass_flow_t"], start)
+    with pytest.raises(InputError, match="collision rule changes structure here"):
+        ev.jacobian([90.0])
+
+    sol = solve(Problem.model_validate(ISO_SQUARE).replace("boundary.size_ratio", 1.5))
+    central = sens.sensitivity(sol, "mass_flow_t", "boundary.size_ratio")["mass_flow_t", "boundary.size_ratio"]
+    real = sens.ProblemSetup.from_problem
+
+    class Rule:  # the real rule with a node count that differs above r = 1.5
+        def __init__(self, rule, extra):
+            self._rule, self.size = rule, rule.size + extra
+
+        def __getattr__(self, name):
+            return getattr(self._rule, name)
+
+    def from_problem(problem):
+        setup = real(problem)
+        return dataclasses.replace(setup, rule=Rule(setup.rule, problem.boundary.size_ratio > 1.5 + 1e-12))
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sens.ProblemSetup, "from_problem", staticmethod(from_problem))
+        with pytest.raises(InputError, match="not differentiable"):
+            sens.sensitivity(sol, "mass_flow_t", "boundary.size_ratio")
+        s = sens.sensitivity(sol, "mass_flow_t", "boundary.size_ratio", one_sided=True)
+    assert "one-sided difference on [1.4999" in s.methods["boundary.size_ratio"]
+    assert any("one-sided" in n for n in s.notes)
+    assert abs(s["mass_flow_t", "boundary.size_ratio"] - central) <= 1e-4 * abs(central)
+
+
+def test_the_one_nlp_refuses_the_geometry():
+    with pytest.raises(InputError, match="cannot be a variable of the one NLP"):
+        optimise(Problem.model_validate(ISO_SQUARE), "mass_flow_t", {"boundary.size_ratio": (1.0, 2.0)}, method="nlp")
+
+
+def test_cli_optimise_takes_a_geometry_input(tmp_path, capsys):
+    cfg = tmp_path / "case.json"
+    cfg.write_text(json.dumps(ISO_SQUARE))
+    out = tmp_path / "opt.json"
+    code = main(["optimise", str(cfg), "--maximise", "mass_flow_t", "--vary", "vibration.theta_deg=20:85",
+                 "--vary", "boundary.size_ratio=1:2", "--constrain", f"nu_base=:{NU_MAX}", "--json", str(out)])
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert data["kind"] == "optimum" and data["success"] and data["method"] == "reduced"
+    assert data["verification"]["converged"] and data["active"]["constraints"]["nu_base"] == "upper"
+    assert abs(data["values"]["boundary.size_ratio"] - 2.0) < 1e-6
+    printed = capsys.readouterr().out
+    assert "reduced space" in printed and "maximum of mass_flow_t" in printed and "no_touch_margin" in printed

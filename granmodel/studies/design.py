@@ -48,7 +48,10 @@ class DesignResult:
     the design bounds and of the output constraints (sign: IPOPT's, for the minimised objective);
     ``active``: which bounds and constraints bind ("lower"/"upper"/None).  ``solution``: the plain solve at
     the optimum, with ``verified_objective`` (its summary value, after its own error estimate and mesh
-    refinement).  ``evaluations``: IPOPT iterations and function evaluations, and the plain solves used."""
+    refinement).  ``evaluations``: IPOPT iterations and function evaluations, and the plain solves used.
+    ``method``: "nlp" (one NLP over design and collocation unknowns) or "reduced" (the BVP eliminated by a
+    solve per design point, :mod:`granmodel.studies.reduced`; its ``active`` and ``multipliers`` also carry
+    ``geometry``: the no-touch condition of the bump array)."""
 
     objective: str
     maximise: bool
@@ -70,6 +73,7 @@ class DesignResult:
     solution: object = None
     verified_objective: float | None = None
     notes: list = field(default_factory=list)
+    method: str = "nlp"
 
     def to_dict(self) -> dict:
         """granmodel's one JSON shape, kind "optimum" (:func:`granmodel.io.envelope`); strict JSON values."""
@@ -95,12 +99,20 @@ def _bounds(spec, what: str) -> tuple:
 
 
 def optimise(problem, objective: str, vary: dict, constraints: dict | None = None, maximise: bool = True,
-             start=None, max_iterations: int = 200, verify: bool = True, progress: bool = False) -> DesignResult:
+             start=None, max_iterations: int = 200, verify: bool = True, progress: bool = False,
+             method: str = "auto") -> DesignResult:
     """Maximise (``maximise=True``) or minimise summary ``objective`` over ``vary`` ({input path: (lo, hi)})
     subject to ``constraints`` ({summary key: (lo, hi)}, None for an open side), as one NLP (module
     docstring).  ``start``: a converged Solution to warm-start from (default: ``problem`` with the design
-    inputs clipped into their bounds, solved).  Works for any model with a symbolic summary."""
+    inputs clipped into their bounds, solved).  Works for any model with a symbolic summary.
+
+    ``method``: "nlp" (the one NLP), "reduced" (the BVP eliminated by a warm-started solve per design point,
+    gradients by :func:`granmodel.sensitivity.sensitivity`, IPOPT with a limited-memory Hessian:
+    :mod:`granmodel.studies.reduced`; the only method for the floor geometry, boundary.spacing_t,
+    spacing_alpha, angle_deg, size_ratio, which enters through the collision rule) or "auto" (reduced if a
+    geometry input is in ``vary``, else nlp)."""
     from granmodel.simulation import solve
+    from granmodel.studies.reduced import is_geometry_path, optimise_reduced
 
     t0 = time.perf_counter()
     vary = {str(k): _bounds(v, f"vary {k}") for k, v in dict(vary).items()}
@@ -108,6 +120,15 @@ def optimise(problem, objective: str, vary: dict, constraints: dict | None = Non
     if not vary:
         raise InputError("optimise: give at least one design input (vary)")
     paths = list(vary)
+    if method not in ("auto", "nlp", "reduced"):
+        raise InputError(f"optimise: method {method!r}: expected 'auto', 'nlp' or 'reduced'")
+    geometry = [q for q in paths if is_geometry_path(q)]
+    if method == "auto":
+        method = "reduced" if geometry else "nlp"
+    elif method == "nlp" and geometry:
+        raise InputError(f"{geometry}: the floor geometry enters through the collision rule, whose nodes are not a "
+                         "smooth function of it, so it cannot be a variable of the one NLP; use method='reduced' "
+                         "(or 'auto'; docs/design.md)")
     solves = 0
     if start is None:
         pmap0 = ParameterMap(problem, Simulation(problem).model, paths)
@@ -116,6 +137,11 @@ def optimise(problem, objective: str, vary: dict, constraints: dict | None = Non
         solves += 1
     if not start.converged or start.discrete is None:
         raise InputError(f"optimise needs a converged, thermalised start (status {start.status}: {start.solver.message})")
+    if method == "reduced":
+        if not verify:
+            raise InputError("optimise: the reduced method always re-verifies its optimum by a plain solve")
+        return optimise_reduced(problem, objective, vary, constraints, maximise, start, max_iterations, progress,
+                                t0, solves)
     names = [objective] + [c for c in constraints if c != objective]
     rounds, iterations, counts, notes = 0, 0, {"nlp_f": 0, "nlp_g": 0, "nlp_grad_f": 0, "nlp_jac_g": 0,
                                                "nlp_hess_l": 0}, []
@@ -199,10 +225,11 @@ class _Progress(ca.Callback):
     ones included, so its count can exceed the iterations IPOPT reports.  It only reads the iterate and
     always returns 0 (continue): the optimisation is unchanged."""
 
-    def __init__(self, objective, paths, k, n, ng, factor, round_):
+    def __init__(self, objective, paths, k, n, ng, factor, round_, to_design=None):
         ca.Callback.__init__(self)
         self.objective, self.paths, self.k, self.n, self.ng = objective, paths, k, n, ng
         self.factor, self.round, self.count = factor, round_, 0
+        self.to_design = to_design  # the design inputs from IPOPT's first k variables (reduced: scaled to [0, 1])
         self.construct("design_progress", {})
 
     def get_n_in(self):
@@ -231,7 +258,8 @@ class _Progress(ca.Callback):
         x = np.asarray(arg[0]).ravel()
         g = np.asarray(arg[2]).ravel()
         residual = float(np.max(np.abs(g[:self.n]))) if self.n else 0.0
-        design = dict(zip(self.paths, x[:self.k].tolist()))
+        xs = x[:self.k] if self.to_design is None else self.to_design(x[:self.k])
+        design = dict(zip(self.paths, np.asarray(xs, float).tolist()))
         value = float(arg[1]) * self.factor
         log.info("optimise round %d, IPOPT iterate %d: %s = %.8g, max |R| = %.1e, %s", self.round, self.count,
                  self.objective, value, residual, ", ".join(f"{q} = {v:.6g}" for q, v in design.items()),
@@ -286,22 +314,32 @@ def _solve_nlp(start, objective, names, vary, constraints, maximise, max_iterati
                                   + (f"; max |R| = {residual:.2e}" if stats.get("success") else ""))
     lam_x = np.asarray(sol["lam_x"]).ravel()[:k]
     lam_g = np.asarray(sol["lam_g"]).ravel()[n:]
+    active = _active_sides(paths, w[:k], lam_x, vary, constraints, dict(zip(names, out_vals.tolist())), lam_g)
+    return {"success": success, "status": status, "message": message, "values": vals, "X": Xs, "p": p_opt,
+            "outputs": dict(zip(names, out_vals.tolist())), "iterations": int(stats.get("iter_count", 0)),
+            "stats": stats, "sim": sim, "pmap": pmap, "residual": residual,
+            "multipliers": {"bounds": dict(zip(paths, lam_x.tolist())), "constraints": dict(zip(constraints,
+                                                                                               lam_g.tolist()))},
+            "active": active}
+
+
+def _active_sides(paths, design, lam_x, vary, constraints, outputs, lam_g) -> dict:
+    """{"bounds": {path: side}, "constraints": {key: side}}: "lower"/"upper" where the design (or output) sits on
+    that bound and its multiplier is not zero, else None."""
     active_b = {}
-    for q, lam, val in zip(paths, lam_x, w[:k]):
+    for q, lam, val in zip(paths, lam_x, design):
         lo, hi = vary[q]
         span = max(hi - lo, 1e-12)
         side = "lower" if val - lo <= BOUND_ACTIVE * span else "upper" if hi - val <= BOUND_ACTIVE * span else None
         active_b[q] = side if side and abs(lam) > MULTIPLIER_ZERO else None
     active_c = {}
     for c, lam in zip(constraints, lam_g):
-        val = out_vals[names.index(c)]
+        val = outputs.get(c)
+        if val is None:
+            active_c[c] = None
+            continue
         lo, hi = constraints[c]
         tol = BOUND_ACTIVE * max(abs(val), 1.0)
         side = "lower" if abs(val - lo) <= tol else "upper" if abs(hi - val) <= tol else None
         active_c[c] = side if side and abs(lam) > MULTIPLIER_ZERO else None
-    return {"success": success, "status": status, "message": message, "values": vals, "X": Xs, "p": p_opt,
-            "outputs": dict(zip(names, out_vals.tolist())), "iterations": int(stats.get("iter_count", 0)),
-            "stats": stats, "sim": sim, "pmap": pmap, "residual": residual,
-            "multipliers": {"bounds": dict(zip(paths, lam_x.tolist())), "constraints": dict(zip(constraints,
-                                                                                               lam_g.tolist()))},
-            "active": {"bounds": active_b, "constraints": active_c}}
+    return {"bounds": active_b, "constraints": active_c}
