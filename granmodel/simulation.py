@@ -202,7 +202,7 @@ class Simulation:
             return self._no_solution(result, t0)
         X = result.x.copy()
         out = self.model.outputs(self.compiled, X, self.p, self.setup)
-        summary = out.summary()
+        summary = self._summary(self.model, self.compiled, X, self.p, out)
         r = np.asarray(self.compiled.residual(X, self.p)).ravel()
         residuals = self.compiled.boundary_residuals(r)
         residuals.update(self.model.boundary_diagnostics(out, self.setup))
@@ -242,8 +242,17 @@ class Simulation:
         res = self.newton(out.pack_onto(coarse), compiled=coarse)
         if not res.converged:
             return float("inf")
-        other = model.outputs(coarse, res.x, self.p, self.setup).summary()
+        other = self._summary(model, coarse, res.x, self.p)
         return float(self.model.discretisation_error(summary, other, self.setup))
+
+    def _summary(self, model, compiled, X, p, out=None) -> dict:
+        """The model's summary of X: its compiled summary where it has one (the evaluator's summary as the
+        fallback it may return), else the evaluator's."""
+        def evaluator():
+            return (model.outputs(compiled, X, p, self.setup) if out is None else out).summary()
+
+        fast = model.compiled_summary(compiled)
+        return evaluator() if fast is None else fast(X, p, evaluator)
 
 
 def solve(problem: Problem, warm_start: Solution | None = None) -> Solution:

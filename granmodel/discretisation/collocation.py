@@ -191,6 +191,27 @@ class CollocationProblem:
 
         return evaluate
 
+    def interpolation_matrices(self, x):
+        """The collocation polynomials of :meth:`interpolant` at the points ``x`` as linear maps of X:
+        sparse (Ly, La) with ``Ly @ X`` the states at x, point by point (len(x)·n_states,) and ``La @ X``
+        the algebraics (len(x)·n_algebraic,).  For outputs evaluated at fixed points of a mesh, built once."""
+        import scipy.sparse as sp
+
+        index = {k: np.rint(v).astype(int) for k, v in self.unpack(np.arange(self.n_unknowns, dtype=float)).items()}
+        states = np.concatenate([index["nodes"][:-1, None, :], index["states"]], axis=1)  # (N, d+1, ns)
+        i, s = self._locate(x)
+
+        def matrix(basis, columns):  # basis (P, K), columns (N, K, n) -> (P·n, n_unknowns)
+            P, K = basis.shape
+            n = columns.shape[2]
+            rows = np.broadcast_to(np.arange(P)[:, None, None] * n + np.arange(n)[None, None, :], (P, K, n))
+            cols = columns[i]  # (P, K, n)
+            vals = np.broadcast_to(basis[:, :, None], (P, K, n))
+            return sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(P * n, self.n_unknowns))
+
+        return (matrix(self._lagrange(self.tau, s), states),
+                matrix(self._lagrange(self.tau[1:], s), index["algebraic"]))
+
     # --- solves ------------------------------------------------------------------------
     def rootfinder(self, tolerance: float, max_iterations: int):
         """CasADi's compiled full-step Newton with sparse QR ('fast_newton'): the fast path for warm starts.

@@ -235,6 +235,13 @@ class Model(ABC):
         """(Problem with a larger domain, why) if ``solution`` shows the domain was too small, else None."""
         return None
 
+    def compiled_summary(self, compiled):
+        """A fast evaluation of the summary on ``compiled``'s mesh: a callable ``(X, p, fallback) -> dict``
+        giving the same keys and values as ``outputs(compiled, X, p, setup).summary()`` (``fallback()``: that
+        summary, for the callable to return where its own evaluation cannot vouch for a value), or None.
+        Default None: the pipeline uses the evaluator's summary."""
+        return None
+
     def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
         """Summary keys ``names`` as CasADi SX expressions of the unknowns X and the parameters p of
         ``compiled`` (for exact sensitivities and optimal design, :mod:`granmodel.sensitivity`); ``outputs``

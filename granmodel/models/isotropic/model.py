@@ -40,6 +40,7 @@ from granmodel.discretisation.meshes import mass_mesh
 from granmodel.layout import NamedLayout
 from granmodel.models.base import Coordinate, Model, ModelMismatchError
 from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
+from granmodel.models.isotropic.compiled_summary import IsotropicCompiledSummary, peak_function, point_function
 from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, IsotropicOutputs
 
 
@@ -204,6 +205,23 @@ class IsotropicFreeSurface(Model):
     # --- pipeline hooks -----------------------------------------------------------------
     def outputs(self, compiled, X, p, setup) -> IsotropicOutputs:
         return IsotropicOutputs(self, compiled, X, p, setup)
+
+    def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
+        """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);
+        the SX functions built once per model, the interpolation matrices once per mesh.  For this class
+        only: a subclass (a plugin model built on this one, e.g. with other states or outputs) gets None, the
+        evaluator's summary, unless it declares its own."""
+        if type(self).compiled_summary is IsotropicFreeSurface.compiled_summary and type(self) is not IsotropicFreeSurface:
+            return None
+        f = self._functions
+        if "point" not in f:
+            f["point"], f["height"] = point_function(self), point_function(self, ("h",))
+            f["peak"] = peak_function(self, compiled.degree, compiled.tau)
+        cached = f.get("summary")
+        if cached is None or cached.compiled is not compiled:
+            cached = IsotropicCompiledSummary(self, compiled, f["point"], f["height"], f["peak"])
+            self._functions["summary"] = cached
+        return cached
 
     def _dissipation_profile(self, x, w, m_t, e):
         inside = x < 1.0

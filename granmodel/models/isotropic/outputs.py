@@ -19,9 +19,18 @@ SUMMARY = COMMON_SUMMARY + (
     Output("mass_flow_t", "mass flow along t, ∫ν u_t dz = m_t u_t", MASS_FLOW, r"$\int\nu u_t\,dz$"),
     Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz = m_t u_τ", MASS_FLOW, r"$\int\nu u_\tau\,dz$"),
 )
-__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "SUMMARY", "IsotropicOutputs"]
+__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "MASS_FRACTION_HEIGHT", "SUMMARY", "IsotropicOutputs", "scan_points"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
 _GL = np.polynomial.legendre.leggauss(16)
+
+
+def scan_points(mesh: np.ndarray, per_interval: int) -> np.ndarray:
+    """``per_interval`` equally spaced points from the start of every mesh interval, up to PROFILE_TOP
+    (the profiles' points and the density peak's scan)."""
+    mesh = np.asarray(mesh, float)
+    pts = [np.linspace(mesh[i], mesh[i + 1], per_interval, endpoint=False) for i in range(len(mesh) - 1)]
+    x = np.concatenate(pts + [[1.0]])
+    return x[x <= PROFILE_TOP]
 
 
 def chebyshev_root(f, a: float, b: float, points: int = 12, rounds: int = 2) -> float:
@@ -111,10 +120,7 @@ class IsotropicOutputs(Outputs):
             return cumulative[i] + partial - h_top * np.log1p(-x)
 
     def _dense_x(self, per_interval: int = 12) -> np.ndarray:
-        mesh = self.compiled.mesh
-        pts = [np.linspace(mesh[i], mesh[i + 1], per_interval, endpoint=False) for i in range(len(mesh) - 1)]
-        x = np.concatenate(pts + [[1.0]])
-        return x[x <= PROFILE_TOP]
+        return scan_points(self.compiled.mesh, per_interval)
 
     def density_slope(self, x):
         """dν/dx from differentiating p(ν(λ), T) = m_t(1 − x), with dT/dx = −m_t q/(νκ) (5.6)."""

@@ -1,0 +1,177 @@
+"""The isotropic summary in one pass of compiled code: the evaluator's formulas and points, fewer calls.
+
+:meth:`granmodel.models.isotropic.outputs.IsotropicOutputs.summary` evaluates the Chapter 5 summary
+through a few dozen small numpy calls (about 2.5 ms a solution, twice per point with the error
+estimate).  Here the same quantities at the same points with the same rules:
+
+* the states and λ at every fixed point the summary needs — the floor, the evaluator's scan of dν/dx
+  (8 points per mesh interval, :meth:`IsotropicOutputs.scan_points`) and the 16-point Gauss nodes of the
+  height integral on every interval and on [x_i, 0.99] — are one sparse product with X
+  (:meth:`CollocationProblem.interpolation_matrices`, built once per mesh);
+* the local quantities there — λ by the evaluator's four Newton steps on p(ν(λ), T) = m_t(1 − x)
+  ((5.1)–(5.3)), ν, h = T(1 + 4G) (the height's integrand, dz/dx = h/(1 − x)) and dν/dx (from (5.6)) —
+  are one call of a mapped SX function (:func:`point_function`);
+* β = z(0.99) and the peak's height by the evaluator's rule (log singularity at x = 1 subtracted);
+* the density peak: the evaluator's bracket (the sign change of dν/dx with the largest ν), then a
+  safeguarded Newton iteration on dν/dx inside it in one SX function of the bracket's interval
+  (:func:`peak_function`), in place of the evaluator's Chebyshev root.  If it has not converged to
+  round-off (last step > :data:`PEAK_STEP_TOLERANCE`) the evaluator's summary is used instead.
+
+Agreement with the evaluator: tests/test_compiled_summary.py (≤ 1e-10 relative on every key).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from granmodel.models.isotropic.outputs import MASS_FRACTION_HEIGHT, scan_points
+from granmodel.models.outputs import slip_direction_deg
+from granmodel.models.symbolic import lagrange_basis
+
+_GL = np.polynomial.legendre.leggauss(16)  # the evaluator's height rule (IsotropicOutputs.height)
+PEAK_NEWTON_STEPS = 10
+PEAK_STEP_TOLERANCE = 1e-13  # relative to the bracket's interval: Newton's last step must be at round-off
+REFINE_STEPS = 4  # as IsotropicModel.refine_logit
+POINT_FIELDS = ("w", "q", "nu", "free", "h", "slope")  # rows of point_function's output, by name: FIELD[name]
+FIELD = {name: row for row, name in enumerate(POINT_FIELDS)}
+
+
+def point_function(model, fields=POINT_FIELDS) -> ca.Function:
+    """(y, a, x, m_t, e) ↦ the column of ``fields`` (of :data:`POINT_FIELDS`: w, q, ν, free, h = T(1 + 4G),
+    dν/dx) at one point x < 1 from the interpolated states y and λ a (the evaluator's ``state``, ``_h`` and
+    ``density_slope``).  Only the two scalar parameters are inputs, so that a map over many points does not
+    repeat the wall's parameter vector."""
+    y = ca.SX.sym("y", model.states.size)
+    a = ca.SX.sym("a", model.algebraics.size)
+    x, m_t, e = ca.SX.sym("x"), ca.SX.sym("m_t"), ca.SX.sym("e")
+    Y = model.states.unpack(y)
+    w = ca.exp(Y["ln_w"])
+    q = Y["q_over_w"] * w
+    T = w * w
+    lv = ca.SX.sym("lv")
+    nv, fv = model.packing(lv)
+    log_p = ca.log(model.closure.pressure(nv, T, e, fv))
+    newton = ca.Function("refine_step", [lv, x, y, m_t, e],
+                         [lv - (log_p - ca.log(m_t * (1.0 - x))) / ca.jacobian(log_p, lv)])
+    dlogp = ca.Function("dlogp", [lv, y, e], [ca.jacobian(log_p, lv)])
+    lam = model.algebraics.unpack(a)["logit_nu"]
+    for _ in range(REFINE_STEPS):
+        lam = newton(lam, x, y, m_t, e)
+    nu, free = model.packing(lam)
+    h = T * (1.0 + 4.0 * model.closure.radial.G(nu, free))
+    dT = -m_t * q / (nu * model.closure.conductivity(nu, T, e, free))  # (5.6)
+    slope = nu * free * (-1.0 / (1.0 - x) - dT / T) / dlogp(lam, y, e)  # p ∝ T at fixed λ
+    values = {"w": w, "q": q, "nu": nu, "free": free, "h": h, "slope": slope}
+    return ca.Function("iso_point", [y, a, x, m_t, e], [ca.vertcat(*[values[f] for f in fields])])
+
+
+def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
+    """(Y, A, a, b, lo, hi, m_t, e, z_a, h_top) ↦ (x*, ν(x*), z(x*), last Newton step): the root of dν/dx in the
+    bracket [lo, hi] ⊂ [a, b] of one mesh interval, by Newton safeguarded by bisection, from the interval's
+    state values Y ((d+1)·ns, the interval start and its Legendre points) and λ values A (d·na); z_a is the
+    height at the interval's start, h_top = T(1)."""
+    ns, na = model.states.size, model.algebraics.size
+    Y = ca.SX.sym("Y", ns * (degree + 1))
+    A = ca.SX.sym("A", na * degree)
+    a, b, lo, hi, z_a, h_top = (ca.SX.sym(n) for n in ("a", "b", "lo", "hi", "z_a", "h_top"))
+    m_t, e = ca.SX.sym("m_t"), ca.SX.sym("e")
+    point = point_function(model)
+    c = ca.SX.sym("c")
+
+    def local(cc):
+        s = (cc - a) / (b - a)
+        ys = sum(ell * Y[k * ns:(k + 1) * ns] for k, ell in enumerate(lagrange_basis(tau, s)))
+        al = sum(ell * A[k * na:(k + 1) * na] for k, ell in enumerate(lagrange_basis(tau[1:], s)))
+        return point(ys, al, cc, m_t, e)
+
+    slope = local(c)[FIELD["slope"]]
+    step = ca.Function("slope", [c, Y, A, a, b, m_t, e], [slope, ca.jacobian(slope, c)])
+    x, last, low, high = 0.5 * (lo + hi), 0.0 * lo, lo, hi
+    for _ in range(PEAK_NEWTON_STEPS):
+        s, ds = step(x, Y, A, a, b, m_t, e)
+        low = ca.if_else(s > 0, x, low)  # dν/dx > 0 below the peak
+        high = ca.if_else(s > 0, high, x)
+        trial = x - s / ds
+        new = ca.if_else(ca.logic_and(trial >= low, trial <= high), trial, 0.5 * (low + high))
+        last, x = new - x, new
+    g, wgl = _GL
+    nodes = [a + 0.5 * (x - a) * (gk + 1.0) for gk in g]
+    partial = 0.5 * (x - a) * sum(wk * (local(ck)[FIELD["h"]] - h_top) / (1.0 - ck) for wk, ck in zip(wgl, nodes))
+    z = z_a + partial - h_top * ca.log(1.0 - x)
+    return ca.Function("iso_peak", [Y, A, a, b, lo, hi, m_t, e, z_a, h_top], [x, local(x)[FIELD["nu"]], z, last])
+
+
+class IsotropicCompiledSummary:
+    """The summary of :class:`IsotropicOutputs` for any solution X on one compiled mesh (module docstring)."""
+
+    def __init__(self, model, compiled, point: ca.Function, height: ca.Function, peak: ca.Function):
+        self.model, self.compiled, self._peak = model, compiled, peak
+        mesh = np.asarray(compiled.mesh, float)
+        self.mesh = mesh
+        g, wgl = _GL
+        self.scan = scan_points(mesh, 8)
+        gauss = (0.5 * np.diff(mesh)[:, None] * (g[None, :] + 1.0) + mesh[:-1, None])  # (N, 16)
+        j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
+        self._beta_interval = j
+        partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]
+        self._gauss_weights = 0.5 * np.diff(mesh)[:, None] * wgl[None, :]
+        self._partial_weights = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * wgl
+        self._gauss, self._partial = gauss, partial
+        self._height_points = np.concatenate([gauss.ravel(), partial])
+        self._n_gauss = gauss.size
+        self._scan_matrices = compiled.interpolation_matrices(self.scan)
+        self._height_matrices = compiled.interpolation_matrices(self._height_points)
+        self._Ltop, _ = compiled.interpolation_matrices(np.array([1.0]))
+        self._point = point.map(len(self.scan))  # every field on the scan (it starts at the floor x = 0)
+        self._height = height.map(len(self._height_points))  # h only at the height rule's nodes
+        index = {k: np.rint(v).astype(int) for k, v in compiled.unpack(np.arange(compiled.n_unknowns, dtype=float)).items()}
+        self._interval_states = np.concatenate([index["nodes"][:-1, None, :], index["states"]], axis=1)
+        self._interval_algebraic = index["algebraic"]
+        self._ln_w = model.states.slice("ln_w").start
+
+    def __call__(self, X: np.ndarray, p, fallback) -> dict:
+        """The summary of X (parameters p); ``fallback()`` gives the evaluator's summary where the peak
+        iteration does not converge."""
+        X = np.asarray(X, float).ravel()
+        pv = np.asarray(p, float).ravel()
+        m = self.model
+        P = m.parameters.unpack(pv)
+        m_t, e = float(P["m_t"]), float(P["e"])
+        ns, na = m.states.size, m.algebraics.size
+        Ly, La = self._scan_matrices
+        scan = np.asarray(self._point((Ly @ X).reshape(-1, ns).T, (La @ X).reshape(-1, na).T, self.scan, m_t, e))
+        Ly, La = self._height_matrices
+        h = np.asarray(self._height((Ly @ X).reshape(-1, ns).T, (La @ X).reshape(-1, na).T, self._height_points,
+                                    m_t, e)).ravel()
+        w_top = float(np.exp((self._Ltop @ X)[self._ln_w]))
+        h_top = w_top * w_top
+        ng, gauss_x = self._n_gauss, self._gauss
+        smooth = (h[:ng].reshape(gauss_x.shape) - h_top) / (1.0 - gauss_x)
+        cumulative = np.concatenate([[0.0], np.cumsum((smooth * self._gauss_weights).sum(axis=1))])
+        part = float(self._partial_weights @ ((h[ng:] - h_top) / (1.0 - self._partial)))
+        beta = cumulative[self._beta_interval] + part - h_top * np.log1p(-MASS_FRACTION_HEIGHT)
+        w0, q0, nu0 = (float(scan[FIELD[f], 0]) for f in ("w", "q", "nu"))  # the scan starts at the floor x = 0
+        s_scan, nu_scan = scan[FIELD["slope"]], scan[FIELD["nu"]]
+        down = np.nonzero((s_scan[:-1] > 0) & (s_scan[1:] <= 0))[0]
+        if len(down) == 0:
+            nu_max, beta_d = nu0, 0.0
+        else:
+            k = max(down, key=lambda i: nu_scan[i])
+            lo, hi = float(self.scan[k]), float(self.scan[k + 1])
+            i = int(np.clip(np.searchsorted(self.mesh, lo, side="right") - 1, 0, len(self.mesh) - 2))
+            a, b = float(self.mesh[i]), float(self.mesh[i + 1])
+            Yi = X[self._interval_states[i]].ravel()
+            Ai = X[self._interval_algebraic[i]].ravel()
+            x_star, nu_star, z_star, last = (float(v) for v in self._peak(Yi, Ai, a, b, lo, hi, m_t, e,
+                                                                           cumulative[i], h_top))
+            if not abs(last) <= PEAK_STEP_TOLERANCE * (b - a):
+                return fallback()
+            nu_max, beta_d = nu_star, z_star
+        u = np.asarray(m.base_function()(w0, pv)[0]).ravel()
+        return {
+            "T_sqrt_base": w0, "T_sqrt_top": w_top, "T_base": w0 ** 2, "T_top": w_top ** 2,
+            "nu_base": nu0, "nu_max": nu_max, "beta_d": beta_d, "beta": float(beta),
+            "u_t": float(u[0]), "u_tau": float(u[1]), "slip": float(np.hypot(u[0], u[1])),
+            "slip_direction_deg": slip_direction_deg(u[0], u[1], w0), "q_base": q0,
+            "mass_flow_t": m_t * float(u[0]), "mass_flow_tau": m_t * float(u[1]),
+        }

@@ -1,0 +1,88 @@
+"""The compiled summaries (Model.compiled_summary) give the evaluator's summary: same keys, same values.
+
+The pipeline reports the compiled summary (granmodel.simulation); the evaluator's summary
+(``outputs.summary()``) is the reference both were written from.  Problems: a driven bed (interior
+density peak), a shallow bed (peak at the floor), a deep bed, θ = 0 (no slip), the exact wall rates.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granmodel import Problem, Simulation
+from granmodel.models.isotropic import compiled_summary as iso_compiled
+
+DRIVEN = {
+    "closure": "isotropic",
+    "particles": {"restitution": 0.9},
+    "bed": {"mass_holdup": 5},
+    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
+    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
+}
+CASES = {
+    "driven": {},
+    "shallow": {"bed.mass_holdup": 0.5},
+    "deep": {"bed.mass_holdup": 20},
+    "vertical": {"vibration.theta_deg": 0.0},
+    "exact_rates": {"boundary.rates": "exact"},
+    "dissipative": {"particles.restitution": 0.7, "vibration.energy": 9},
+}
+
+
+def _solved(changes: dict):
+    problem = Problem.model_validate(DRIVEN)
+    for path, value in changes.items():
+        problem = problem.replace(path, value)
+    sol = Simulation(problem).solve()
+    assert sol.converged, sol.solver.message
+    sim = Simulation(sol.problem)  # the mesh the solution ended on
+    return sim, np.asarray(sol.discrete.unknowns, float)
+
+
+def _relative(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-12)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_compiled_isotropic_summary_is_the_evaluators(case):
+    sim, X = _solved(CASES[case])
+    reference = sim.model.outputs(sim.compiled, X, sim.p, sim.setup).summary()
+
+    def no_fallback():
+        raise AssertionError("the compiled summary fell back to the evaluator")
+
+    fast = sim.model.compiled_summary(sim.compiled)(X, sim.p, no_fallback)
+    assert set(fast) == set(reference)
+    worst = {k: _relative(fast[k], reference[k]) for k in reference}
+    assert max(worst.values()) < 1e-10, worst
+
+
+def test_the_cases_cover_an_interior_and_a_floor_density_peak():
+    peaks = []
+    for case in ("driven", "shallow"):
+        sim, X = _solved(CASES[case])
+        peaks.append(sim.model.outputs(sim.compiled, X, sim.p, sim.setup).density_peak())
+    assert peaks[0] > 0.0 and peaks[1] == 0.0
+
+
+def test_a_peak_iteration_that_cannot_vouch_for_its_root_returns_the_evaluators_summary(monkeypatch):
+    sim, X = _solved(CASES["driven"])
+    called = []
+
+    def fallback():
+        called.append(True)
+        return {"from": "evaluator"}
+
+    monkeypatch.setattr(iso_compiled, "PEAK_STEP_TOLERANCE", -1.0)  # no last step is small enough
+    assert sim.model.compiled_summary(sim.compiled)(X, sim.p, fallback) == {"from": "evaluator"}
+    assert called
+
+
+def test_a_solution_reports_the_compiled_summary():
+    problem = Problem.model_validate(DRIVEN)
+    sol = Simulation(problem).solve()
+    sim = Simulation(sol.problem)
+    X = np.asarray(sol.discrete.unknowns, float)
+    fast = sim.model.compiled_summary(sim.compiled)(X, sim.p, lambda: None)
+    for key, value in fast.items():
+        assert sol.summary[key] == value, key
