@@ -382,3 +382,27 @@ def test_cli_optimise_takes_a_geometry_input(tmp_path, capsys):
     assert abs(data["values"]["boundary.size_ratio"] - 2.0) < 1e-6
     printed = capsys.readouterr().out
     assert "reduced space" in printed and "maximum of mass_flow_t" in printed and "no_touch_margin" in printed
+
+
+def test_an_interior_array_angle_optimum_with_a_harmonic_drive_matches_a_grid():
+    """The dimensional harmonic conveyor (examples/conveyor_harmonic.toml, skew array): max flow over
+    (Δ_t, α, r) ∈ [0, 0.4] × [30°, 89°] × [1, 2] with ν(0) >= 0.2.  Δ_t and r end on their bounds, α inside,
+    where a 0.5° sweep refined by a parabola puts the peak (within 0.01°); no swept angle flows more."""
+    problem = Problem.from_file(Path(DRIVEN).with_name("conveyor_harmonic.toml"))
+    vary = {"boundary.spacing_t": (0.0, 0.4), "boundary.angle_deg": (30.0, 89.0), "boundary.size_ratio": (1.0, 2.0)}
+    r = optimise(problem, "mass_flow_t", vary, constraints={"nu_base": (0.2, None)})
+    assert r.success and r.method == "reduced"
+    assert r.active["bounds"] == {"boundary.spacing_t": "lower", "boundary.angle_deg": None, "boundary.size_ratio": "upper"}
+    angle = r.values["boundary.angle_deg"]
+    assert 40.0 < angle < 80.0
+    angles = list(np.round(np.arange(-6, 7) * 0.5 + round(angle * 2) / 2, 1))
+    at = replace_all(problem, {"boundary.spacing_t": 0.0, "boundary.size_ratio": 2.0, "boundary.angle_deg": angles[0]})
+    prev, flow = None, []
+    for a in angles:
+        prev = solve(at.replace("boundary.angle_deg", a), warm_start=prev)
+        flow.append(prev.summary["mass_flow_t"])
+    i = int(np.argmax(flow))
+    assert 0 < i < len(angles) - 1
+    y0, y1, y2 = flow[i - 1:i + 2]
+    peak = angles[i] + 0.25 * (y0 - y2) / (y0 - 2 * y1 + y2)
+    assert abs(peak - angle) < 0.01 and max(flow) <= r.objective_value * (1 + 1e-7)

@@ -247,8 +247,10 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
     pmap = ParameterMap(start.problem, sim0.model, paths)
     other = [q for g in pmap.groups if g.kind == "difference" for q in g.paths if not is_geometry_path(q)]
     if other:
-        raise InputError(f"{other}: neither vibration, affine nor floor-geometry inputs; optimise does not take "
-                         "them as design variables (docs/design.md)")
+        raise InputError(f"{other}: not a design variable of optimise: it takes a statistical vibration's inputs, "
+                         "inputs the parameter vector is affine in, and the floor geometry; a harmonic or tensor "
+                         "vibration's inputs are differenced with an absolute step that is not scaled to SI values "
+                         "(docs/design.md)")
     base = start.problem.replace("solver.error_estimate", False)
     ev = _Evaluator(base, paths, names, start)
     lo = np.array([vary[q][0] for q in paths])
@@ -275,7 +277,8 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
     tol = start.problem.solver.tolerance
     opts = {"ipopt.print_level": 5 if progress else 0, "print_time": False, "ipopt.max_iter": max_iterations,
             "ipopt.tol": TOLERANCE, "ipopt.constr_viol_tol": min(1e-9, tol * 10), "ipopt.sb": "yes",
-            "ipopt.hessian_approximation": "limited-memory", "ipopt.mu_strategy": "adaptive"}
+            "ipopt.hessian_approximation": "limited-memory", "ipopt.mu_strategy": "adaptive",
+            "show_eval_warnings": False}  # a NaN trial point is counted (failed_points) and said in the notes
     monitor = None
     if log.isEnabledFor(logging.INFO):
         monitor = _Progress(objective, paths, len(paths), 0, int(g.shape[0]), 1.0 / factor, 1,
