@@ -86,3 +86,37 @@ def test_a_solution_reports_the_compiled_summary():
     fast = sim.model.compiled_summary(sim.compiled)(X, sim.p, lambda: None)
     for key, value in fast.items():
         assert sol.summary[key] == value, key
+
+
+ANISOTROPIC_CASES = {
+    "driven": {},
+    "shallow": {"bed.mass_holdup": 0.5},
+    "deep": {"bed.mass_holdup": 20},
+    "vertical": {"vibration.theta_deg": 0.0},
+}
+
+
+@pytest.mark.parametrize("case", list(ANISOTROPIC_CASES))
+def test_the_batched_anisotropic_summary_is_the_point_by_point_one(case):
+    """AnisotropicOutputs.summary evaluates its scans, Gauss nodes and Chebyshev fits in batches; the
+    point-by-point methods (top_zeta, density_peak, fields, height, mass_flow on a fresh evaluator) are
+    the reference."""
+    problem = Problem.model_validate({**DRIVEN, "closure": "anisotropic"})
+    for path, value in ANISOTROPIC_CASES[case].items():
+        problem = problem.replace(path, value)
+    sol = Simulation(problem).solve()
+    assert sol.converged, sol.solver.message
+    sim = Simulation(sol.problem)
+    X = np.asarray(sol.discrete.unknowns, float)
+    batched = sim.model.outputs(sim.compiled, X, sim.p, sim.setup).summary()
+    ref = sim.model.outputs(sim.compiled, X, sim.p, sim.setup)
+    z_top, z_peak = ref.top_zeta(), ref.density_peak()
+    f = ref.fields(np.array([0.0, z_top, z_peak]))
+    heights = ref.height(np.array([z_peak, -np.log(0.01)]))
+    flow = ref.mass_flow()
+    expected = {"T_sqrt_base": f["w"][0], "T_sqrt_top": f["w"][1], "nu_base": f["nu"][0], "nu_max": f["nu"][2],
+                "beta_d": heights[0], "beta": heights[1], "q_base": f["q"][0], "mass_flow_t": flow[0],
+                "mass_flow_tau": flow[1], "T_n_top": f["T_n"][1], "T_t_top": f["T_t"][1], "T_tau_top": f["T_tau"][1],
+                "T_n_base": f["T_n"][0], "T_t_base": f["T_t"][0], "u_t_top": f["u_t"][1]}
+    worst = {k: _relative(batched[k], float(v)) for k, v in expected.items()}
+    assert max(worst.values()) < 1e-12, worst

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from functools import cached_property
 
-import casadi as ca
 import numpy as np
 
 from granmodel.layout import deviator_from_pairs
@@ -23,6 +22,7 @@ from granmodel.models.outputs import (
 )
 
 _GL = np.polynomial.legendre.leggauss(12)
+CHEBYSHEV_POINTS = 16  # points of the Chebyshev fits of ln ν that locate the top and the density peak
 KHAT = ("khat22", "khat33", "k12", "k13", "k23")  # K̂ components in DEVIATORIC_PAIRS order (the state a)
 FLUXES = ("q_tt", "q_tautau", "q_nn", "q_ttau", "q_tn", "q_taun")  # q_ij = Q_3ij in SYMMETRIC_PAIRS order
 
@@ -61,10 +61,15 @@ class AnisotropicOutputs(Outputs):
         super().__init__(model, compiled, X, p, setup)
         P = model.parameters.unpack(np.asarray(p, float).ravel())
         self.cos_phi, self.sin_phi = float(P["cos_phi"]), float(P["sin_phi"])
-        self._lp = np.asarray(model.local_parameters(ca.DM(p))).ravel()
+        self._lp = np.array([float(P[n]) for n in model.LOCAL.names])  # model.local_parameters, numerically
         self._ends = model.end_algebraics.unpack(compiled.unpack(X)["end_algebraic"])["logit_nu"]
         self.zeta_top = float(compiled.mesh[-1])
-        self._cumulative_z = np.concatenate([[0.0], np.cumsum(self._segment_z(compiled.mesh[:-1], compiled.mesh[1:]))])
+
+    @cached_property
+    def _cumulative_z(self) -> np.ndarray:
+        """z at the mesh nodes (the 12-point Gauss rule on every interval)."""
+        mesh = self.compiled.mesh
+        return np.concatenate([[0.0], np.cumsum(self._segment_z(mesh[:-1], mesh[1:]))])
 
     # --- local fields -----------------------------------------------------------------------
     def _local(self, zeta, y, lam):
@@ -160,11 +165,13 @@ class AnisotropicOutputs(Outputs):
         """dz/dζ = m_t e^{−ζ}/ν."""
         return self.m_t * np.exp(-np.asarray(zeta)) / self.model.packing(self.state(zeta)[1])[0]
 
-    def _segment_z(self, a, b):
+    def _segment_z(self, a, b, h=None):
+        """∫_a^b dz/dζ dζ by the 12-point Gauss rule (``h``: dz/dζ at its nodes, if already evaluated)."""
         g, wgl = _GL
         a, b = np.atleast_1d(a), np.atleast_1d(b)
-        nodes = 0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]
-        return 0.5 * (b - a) * (self._h(nodes.ravel()).reshape(nodes.shape) @ wgl)
+        nodes = _segment_nodes(a, b)
+        h = self._h(nodes.ravel()) if h is None else h
+        return 0.5 * (b - a) * (h.reshape(nodes.shape) @ wgl)
 
     def height(self, zeta):
         """z(ζ) = ∫_0^ζ m_t e^{−ζ'}/ν dζ'."""
@@ -181,13 +188,13 @@ class AnisotropicOutputs(Outputs):
     def _log_nu(self, zeta):
         return np.log(self.model.packing(self.state(zeta)[1])[0])
 
-    def _chebyshev(self, a: float, b: float, points: int = 16):
-        """ln ν on [a, b] inside one mesh interval, interpolated at Chebyshev points (one evaluation);
-        the states are polynomials there and λ a smooth function of them, so this is exact to round-off."""
+    def _chebyshev(self, a: float, b: float, points: int = CHEBYSHEV_POINTS, log_nu=None):
+        """ln ν on [a, b] inside one mesh interval, interpolated at Chebyshev points (one evaluation;
+        ``log_nu``: its values at :func:`_chebyshev_nodes` if already evaluated); the states are polynomials
+        there and λ a smooth function of them, so this is exact to round-off."""
         c = np.polynomial.chebyshev.Chebyshev
-        s = np.cos(np.pi * (np.arange(points) + 0.5) / points)
-        return c.fit(0.5 * (b - a) * (s + 1.0) + a, self._log_nu(0.5 * (b - a) * (s + 1.0) + a), points - 1,
-                     domain=[a, b])
+        nodes = _chebyshev_nodes(a, b, points)
+        return c.fit(nodes, self._log_nu(nodes) if log_nu is None else log_nu, points - 1, domain=[a, b])
 
     @cached_property
     def _dense(self):
@@ -196,14 +203,22 @@ class AnisotropicOutputs(Outputs):
         y, lam = self.state(zs)
         return zs, y, lam, self.model.packing(lam)[0]
 
-    def top_zeta(self) -> float:
-        """ζ where ν = TOP_VOLUME_FRACTION (ζ_top if the truncated top is denser)."""
+    def _top_bracket(self):
+        """The scan interval (a, b) where ν first falls below TOP_VOLUME_FRACTION, or None (denser top)."""
         zs, _, _, nu = self._dense
         if nu[-1] >= TOP_VOLUME_FRACTION:
-            return self.zeta_top
+            return None
         k = int(np.nonzero(nu < TOP_VOLUME_FRACTION)[0][0])
-        fit = self._chebyshev(zs[k - 1], zs[k]) - np.log(TOP_VOLUME_FRACTION)
-        roots = _real_roots_in(fit, zs[k - 1], zs[k])
+        return zs[k - 1], zs[k]
+
+    def top_zeta(self, log_nu=None) -> float:
+        """ζ where ν = TOP_VOLUME_FRACTION (ζ_top if the truncated top is denser); ``log_nu``: ln ν at the
+        Chebyshev nodes of :meth:`_top_bracket`, if already evaluated."""
+        bracket = self._top_bracket()
+        if bracket is None:
+            return self.zeta_top
+        fit = self._chebyshev(*bracket, log_nu=log_nu) - np.log(TOP_VOLUME_FRACTION)
+        roots = _real_roots_in(fit, *bracket)
         return roots[0] if roots else np.nan  # no root: a non-finite (unconverged) state
 
     def least_second_moment(self) -> tuple[float, float]:
@@ -222,40 +237,74 @@ class AnisotropicOutputs(Outputs):
         k = int(np.nanargmin(low)) if np.any(np.isfinite(low)) else 0
         return float(low[k]), float(zs[k])
 
-    def density_peak(self) -> float:
-        """ζ of the maximum of ν (0 if ν decreases from the base): stationary points of the
-        Chebyshev interpolant of ln ν in the mesh intervals next to the densest sample."""
+    def _peak_brackets(self) -> list:
+        """The pieces (a, b) of the scan intervals next to the densest sample, cut at mesh nodes (none if
+        the densest sample is the floor)."""
         zs, _, _, nu = self._dense
         k = int(np.argmax(nu))
         if k == 0:
-            return 0.0
+            return []
         mesh = self.compiled.mesh
         lo, hi = zs[max(k - 1, 0)], zs[min(k + 1, len(zs) - 1)]
         cuts = np.concatenate([[lo], mesh[(mesh > lo) & (mesh < hi)], [hi]])
+        return list(zip(cuts[:-1], cuts[1:]))
+
+    def density_peak(self, log_nu=None) -> float:
+        """ζ of the maximum of ν (0 if ν decreases from the base): stationary points of the
+        Chebyshev interpolant of ln ν in the mesh intervals next to the densest sample (``log_nu``: ln ν at
+        the Chebyshev nodes of each of :meth:`_peak_brackets`, if already evaluated)."""
+        brackets = self._peak_brackets()
+        if not brackets:
+            return 0.0
+        zs, _, _, nu = self._dense
+        k = int(np.argmax(nu))
         best, best_value = zs[k], np.log(nu[k])
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            fit = self._chebyshev(a, b)
+        for j, (a, b) in enumerate(brackets):
+            fit = self._chebyshev(a, b, log_nu=None if log_nu is None else log_nu[j])
             for z in _real_roots_in(fit.deriv(), a, b):
                 if fit(z) > best_value:
                     best, best_value = z, fit(z)
         return float(best)
 
-    def mass_flow(self) -> np.ndarray:
-        """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top."""
+    def mass_flow(self, y_nodes=None) -> np.ndarray:
+        """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top (``y_nodes``: the
+        states at the 12-point Gauss nodes of every interval, if already evaluated)."""
         nodes, weights = gauss_points(self.compiled.mesh, 12)
-        u = self.model.states.unpack(self._interp(nodes)[0])["u"]
+        y = self._interp(nodes)[0] if y_nodes is None else y_nodes
+        u = self.model.states.unpack(y)["u"]
         tail = self.model.states.unpack(self._interp(np.array([self.zeta_top]))[0])["u"][0] * np.exp(-self.zeta_top)
         return self.m_t * ((weights * np.exp(-nodes)) @ u + tail)
 
     # --- results -------------------------------------------------------------------------
+    def _summary_searches(self):
+        """(ζ_top of ν = TOP_VOLUME_FRACTION, ζ of the density peak, y at the Gauss nodes): the scans, the
+        height rule's nodes and every Chebyshev fit's nodes evaluated in two batches (:meth:`state` on many
+        points at once); the same points and rules as :meth:`top_zeta`, :meth:`density_peak`, :meth:`height`."""
+        mesh = self.compiled.mesh
+        scan = self._dense_zeta(8)
+        gauss = _segment_nodes(mesh[:-1], mesh[1:]).ravel()
+        y, lam = self.state(np.concatenate([scan, gauss]))
+        n = len(scan)
+        nu = self.model.packing(lam)[0]
+        self.__dict__["_dense"] = (scan, y[:n], lam[:n], nu[:n])  # the cached scan of _dense
+        h = self.m_t * np.exp(-gauss) / nu[n:]
+        self.__dict__["_cumulative_z"] = np.concatenate([[0.0], np.cumsum(self._segment_z(mesh[:-1], mesh[1:], h))])
+        top, peaks = self._top_bracket(), self._peak_brackets()
+        brackets = ([] if top is None else [top]) + peaks
+        if brackets:
+            nodes = np.concatenate([_chebyshev_nodes(a, b, CHEBYSHEV_POINTS) for a, b in brackets])
+            log_nu = self._log_nu(nodes).reshape(len(brackets), CHEBYSHEV_POINTS)
+        z_top = self.top_zeta(None if top is None else log_nu[0])
+        z_peak = self.density_peak(log_nu[len(brackets) - len(peaks):] if peaks else None)
+        return z_top, z_peak, y[n:]
+
     def summary(self) -> dict:
         """The SUMMARY keys; "top" values where ν = TOP_VOLUME_FRACTION (:meth:`top_zeta`)."""
-        z_top = self.top_zeta()
-        z_peak = self.density_peak()
+        z_top, z_peak, y_gauss = self._summary_searches()
         z99 = -np.log(1.0 - MASS_FRACTION_HEIGHT)
-        f = self.fields(np.array([0.0, z_top, z_peak]))
+        f = self._summary_fields(np.array([0.0, z_top, z_peak]))
         heights = self.height(np.array([z_peak, z99]))
-        flow = self.mass_flow()
+        flow = self.mass_flow(y_gauss)
         out = {"T_sqrt_base": f["w"][0], "T_sqrt_top": f["w"][1], "T_base": f["T"][0], "T_top": f["T"][1],
                "nu_base": f["nu"][0], "nu_max": f["nu"][2], "beta_d": heights[0], "beta": heights[1],
                "u_t": f["u_t"][0], "u_tau": f["u_tau"][0], "slip": np.hypot(f["u_t"][0], f["u_tau"][0]),
@@ -265,6 +314,17 @@ class AnisotropicOutputs(Outputs):
         for name in ("T_n", "T_t", "T_tau", "u_t", "u_tau"):
             out[f"{name}_base"], out[f"{name}_top"] = f[name][0], f[name][1]
         return {k: float(v) for k, v in out.items()}
+
+    def _summary_fields(self, zeta) -> dict:
+        """The fields of :meth:`fields` that the summary reports (no gradients: no local solve)."""
+        y, lam = self.state(zeta)
+        nu = self.model.packing(lam)[0]
+        Y = self.model.states.unpack(y)
+        w = np.exp(Y["ln_w"])
+        T = w**2
+        k22, k33 = T * Y["a"][:, KHAT.index("khat22")], T * Y["a"][:, KHAT.index("khat33")]
+        return {"nu": nu, "w": w, "T": T, "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
+                "q": w * np.exp(-2.0 * zeta) * Y["f"][:, 0], "T_t": T - k22 - k33, "T_tau": T + k22, "T_n": T + k33}
 
     def profile_fields(self, zeta) -> dict:
         zeta = np.atleast_1d(np.asarray(zeta, float))
@@ -316,6 +376,19 @@ class AnisotropicOutputs(Outputs):
             "energy_balance": abs(q0 - loss) / max(abs(q0), 1e-300),
             "shear_stress": shear / self.m_t,
         }
+
+
+def _segment_nodes(a, b) -> np.ndarray:
+    """The 12-point Gauss nodes of the intervals [a_i, b_i], shape (len(a), 12)."""
+    g, _ = _GL
+    a, b = np.atleast_1d(a), np.atleast_1d(b)
+    return 0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]
+
+
+def _chebyshev_nodes(a: float, b: float, points: int) -> np.ndarray:
+    """Chebyshev points of the first kind on [a, b]."""
+    s = np.cos(np.pi * (np.arange(points) + 0.5) / points)
+    return 0.5 * (b - a) * (s + 1.0) + a
 
 
 def _real_roots_in(poly, a: float, b: float) -> list:
