@@ -235,9 +235,10 @@ class _Program(ca.Callback):
 
 
 def optimise_reduced(problem, objective, vary, constraints, maximise, start, max_iterations, progress,
-                     t0, solves0) -> "DesignResult":  # noqa: F821 - granmodel.studies.design.DesignResult
+                     t0, solves0):
     """The reduced-space program (module docstring); called by :func:`granmodel.studies.design.optimise` with
-    ``vary`` and ``constraints`` normalised and a converged ``start``."""
+    ``vary`` and ``constraints`` normalised and a converged ``start``; a
+    :class:`granmodel.studies.design.DesignResult`."""
     from granmodel.simulation import solve
     from granmodel.studies.design import INFEASIBLE, DesignResult, _active_sides, _Progress
 
