@@ -102,9 +102,11 @@ class Simulation:
         return res
 
     # --- the pipeline --------------------------------------------------------------------------
-    def solve(self, warm_start: Solution | None = None) -> Solution:
+    def solve(self, warm_start: Solution | None = None, predicted: Discrete | None = None) -> Solution:
         """Run the pipeline (module docstring) and return the :class:`~granmodel.solution.Solution`;
-        ``warm_start``, a previous solution of the same model, is the first guess."""
+        ``warm_start``, a previous solution of the same model, is the first guess.  ``predicted``: unknowns
+        predicted for this problem on this mesh (a sweep's secant step from its last two points), tried
+        before ``warm_start``; ignored unless it is of this model on this mesh."""
         t0 = time.perf_counter()
         reason = self.model.degenerate(self.setup)
         if reason:
@@ -112,8 +114,10 @@ class Simulation:
         if self.problem.particles.restitution == 1.0 and self.setup.boundary.restitution == 1.0:
             raise NoSteadyStateError("particles.restitution = boundary.restitution = 1: nothing dissipates the "
                                      "energy supplied by the vibration, so no steady state exists")
-        x0 = self._warm_unknowns(warm_start)
-        result = None if x0 is None else self.newton(x0)
+        result = None
+        for x0 in (self._same_mesh(predicted), self._warm_unknowns(warm_start)):
+            if x0 is not None and (result is None or not result.converged):
+                result = self.newton(x0)
         if result is None or not result.converged:
             result = self._cold_solve()
         sol = self._package(result, t0)
@@ -138,6 +142,14 @@ class Simulation:
                 deeper.solver.wall_time_s += sol.solver.wall_time_s
                 return deeper
         return sol
+
+    def _same_mesh(self, d: Discrete | None):
+        """The unknowns of ``d`` if it is of this model, on this mesh, with this build structure, else None."""
+        if d is None or d.model != self.model_cls.name or d.structure != dict(self.model.structure):
+            return None
+        if len(d.unknowns) == self.compiled.n_unknowns and np.array_equal(d.mesh, self.compiled.mesh):
+            return d.unknowns
+        return None
 
     def _warm_unknowns(self, warm_start: Solution | None):
         """A previous solution of the same model: its unknowns as they are on the same mesh, else the

@@ -36,3 +36,42 @@ def test_sweep_carries_a_refined_mesh_to_the_next_point():
     assert first.converged and second.converged and first.solver.mesh_intervals > 32
     assert second.solver.mesh_intervals == first.solver.mesh_intervals
     assert "refined" not in second.solver.message  # started there, not refined again
+
+
+def _oblique() -> Problem:
+    return _driven().replace("vibration.theta_deg", 54.74)
+
+
+def test_the_secant_predictor_saves_iterations_and_changes_no_result(monkeypatch):
+    import granmodel.studies.sweep as sweeps
+
+    thetas = list(np.linspace(10.0, 80.0, 12))
+    with_prediction = sweep(_oblique(), "vibration.theta_deg", thetas, progress=False)
+    monkeypatch.setattr(sweeps, "secant_prediction", lambda *args: None)
+    without = sweep(_oblique(), "vibration.theta_deg", thetas, progress=False)
+    assert with_prediction.complete and without.complete
+    for a, b in zip(with_prediction.solutions, without.solutions):
+        for key in ("T_sqrt_base", "nu_max", "beta_d", "beta", "u_t"):
+            assert abs(a.summary[key] - b.summary[key]) <= 1e-8 * max(abs(b.summary[key]), 1.0), key
+    iterations = [sum(s.solver.iterations for s in r.solutions) for r in (with_prediction, without)]
+    assert iterations[0] < iterations[1], iterations
+
+
+def test_a_bad_prediction_falls_back_to_the_warm_start_and_one_on_another_mesh_is_ignored():
+    from granmodel import Simulation
+    from granmodel.solution import Discrete
+
+    first = Simulation(_oblique()).solve()
+    target = _oblique().replace("vibration.theta_deg", 56.0)
+    d = first.discrete
+    reference = Simulation(target).solve(warm_start=first)
+    garbage = Discrete(d.model, d.mesh, d.unknowns + 50.0, dict(d.structure))  # no Newton converges from it
+    recovered = Simulation(target).solve(warm_start=first, predicted=garbage)
+    assert recovered.converged
+    assert abs(recovered.summary["T_sqrt_base"] - reference.summary["T_sqrt_base"]) < 1e-9
+    other_mesh = Discrete(d.model, d.mesh[::2], d.unknowns[: len(d.unknowns) // 2], dict(d.structure))
+    other_model = Discrete("anisotropic", d.mesh, d.unknowns + 50.0, dict(d.structure))
+    for ignored in (other_mesh, other_model):  # not tried at all: the same path as no prediction
+        sol = Simulation(target).solve(warm_start=first, predicted=ignored)
+        assert sol.solver.iterations == reference.solver.iterations
+        assert sol.summary == reference.summary

@@ -20,7 +20,7 @@ from granmodel.errors import GranmodelError, InputError
 from granmodel.io import atomic_write_json, atomic_write_text, envelope, read_result, strict
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
-from granmodel.solution import Solution, declared_outputs
+from granmodel.solution import Discrete, Solution, declared_outputs
 from granmodel.solvers.newton import NewtonSolver
 from granmodel.version import __version__
 
@@ -272,10 +272,28 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
     return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
 
 
+def secant_prediction(value, previous: Solution | None, previous_value, before: Solution | None,
+                      before_value) -> Discrete | None:
+    """The unknowns at ``value`` extrapolated linearly from the chain's last two converged points
+    (natural-parameter continuation's secant predictor), or None: no two points, a value that is not a
+    number, or points on different meshes or builds.  Only a first guess: the solve judges it on its
+    residual and falls back to ``previous``'s unknowns (:meth:`Simulation.solve`), so a poor prediction
+    costs iterations, never accuracy."""
+    if previous is None or before is None or not all(_is_number(v) for v in (value, previous_value, before_value)):
+        return None
+    a, b = before.discrete, previous.discrete
+    if a is None or b is None or a.model != b.model or a.structure != b.structure \
+            or len(a.unknowns) != len(b.unknowns) or not np.array_equal(a.mesh, b.mesh) \
+            or previous_value == before_value:
+        return None
+    t = (float(value) - float(previous_value)) / (float(previous_value) - float(before_value))
+    return Discrete(b.model, b.mesh, b.unknowns + t * (b.unknowns - a.unknowns), dict(b.structure))
+
+
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
-                        solver: NewtonSolver, depth: int = 0) -> Solution:
+                        solver: NewtonSolver, depth: int = 0, predicted: Discrete | None = None) -> Solution:
     target = _start_discretisation(problem.replace(path, value), previous)
-    sol = Simulation(target, solver).solve(warm_start=previous)
+    sol = Simulation(target, solver).solve(warm_start=previous, predicted=predicted)
     if sol.converged or previous is None or depth >= 4 or not isinstance(value, (int, float)):
         return sol
     middle = 0.5 * (previous_value + value)  # natural-parameter continuation: halve the step
@@ -322,12 +340,12 @@ def validate_values(problem: Problem, path: str, values) -> list:
 
 
 def solve_point(problem: Problem, path: str, value, previous: Solution | None, previous_value,
-                solver: NewtonSolver) -> Solution:
-    """One sweep point (warm start, step halving); a solve that raises one of :data:`POINT_ERRORS`
-    gives :meth:`Solution.failed` with the reason instead."""
+                solver: NewtonSolver, predicted: Discrete | None = None) -> Solution:
+    """One sweep point (warm start, step halving; ``predicted``: a first guess, :func:`secant_prediction`);
+    a solve that raises one of :data:`POINT_ERRORS` gives :meth:`Solution.failed` with the reason instead."""
     t0 = time.perf_counter()
     try:
-        return _solve_with_halving(problem, path, value, previous, previous_value, solver)
+        return _solve_with_halving(problem, path, value, previous, previous_value, solver, predicted=predicted)
     except POINT_ERRORS as exc:
         target = problem.replace(path, value)
         return Solution.failed(target, _model_name(target), exc, time.perf_counter() - t0)
@@ -350,14 +368,15 @@ def sweep(problem: Problem, path: str, values, progress: bool = True, solver: Ne
     values = list(values)
     validate_values(problem, path, values)
     result = SweepResult(path, values, problem=problem)
-    previous, previous_value = None, None
+    previous, previous_value, before, before_value = None, None, None, None
     solver = sweep_solver(problem) if solver is None else solver
     try:
         for value in tqdm(values, desc=path, disable=not progress, leave=False):
-            sol = solve_point(problem, path, value, previous, previous_value, solver)
+            guess = secant_prediction(value, previous, previous_value, before, before_value)
+            sol = solve_point(problem, path, value, previous, previous_value, solver, guess)
             result.solutions.append(sol)
             if sol.converged and sol.state is not None:
-                previous, previous_value = sol, value
+                before, before_value, previous, previous_value = previous, previous_value, sol, value
             elif stop_on_error and sol.summary.get("state") == "failed":
                 result.stopped = f"stopped at {path} = {value!r}: {sol.solver.message}"
                 break
@@ -521,12 +540,13 @@ def solve_row(row_problem: Problem, path: str, values: list, start: Solution | N
     first value is ``start``'s own and is not solved again.  ``detach``: return picklable solutions
     (:meth:`Solution.detached`) for another process."""
     solver = sweep_solver(row_problem)
-    out, previous, previous_value = [], start, start_value
+    out, previous, previous_value, before, before_value = [], start, start_value, None, None
     for value in values:
-        sol = solve_point(row_problem, path, value, previous, previous_value, solver)
+        guess = secant_prediction(value, previous, previous_value, before, before_value)
+        sol = solve_point(row_problem, path, value, previous, previous_value, solver, guess)
         out.append(sol.detached() if detach else sol)
         if sol.converged and sol.state is not None:
-            previous, previous_value = sol, value
+            before, before_value, previous, previous_value = previous, previous_value, sol, value
     return out
 
 
