@@ -406,3 +406,40 @@ def test_an_interior_array_angle_optimum_with_a_harmonic_drive_matches_a_grid():
     y0, y1, y2 = flow[i - 1:i + 2]
     peak = angles[i] + 0.25 * (y0 - y2) / (y0 - 2 * y1 + y2)
     assert abs(peak - angle) < 0.01 and max(flow) <= r.objective_value * (1 + 1e-7)
+
+
+@pytest.mark.slow
+def test_geometry_three_parameter_optimum_matches_a_grid_over_the_admissible_set():
+    """(θ, Δ_t, r) with ν(0) >= 0.2 on the driven anisotropic bed at m_t = 4, where the constraint binds
+    (examples/optimise_geometry.py): the optimum is r = 1 on the no-touch limit, θ where ν(0) = 0.2; no
+    feasible point of a 9 × 5 × 6 grid over the admissible set flows more, and along θ at 0.5° on (r = 1, the
+    limit) ν(0) = 0.2 interpolated lies within 0.1° of it, its flow within 0.1 %."""
+    problem = Problem.from_file(DRIVEN).replace("boundary.spacing_alpha", None).replace("bed.mass_holdup", 4.0)
+    vary = {"vibration.theta_deg": (5.0, 89.0), "boundary.spacing_t": (-0.5, 0.5), "boundary.size_ratio": (1.0, 2.0)}
+    r = optimise(problem, "mass_flow_t", vary, constraints={"nu_base": (0.2, None)})
+    assert r.success and r.active["constraints"]["nu_base"] == "lower"
+    assert r.active["bounds"]["boundary.size_ratio"] == "lower" and r.active["geometry"]["no_touch_margin"] == "lower"
+    theta = r.values["vibration.theta_deg"]
+
+    def limit(ratio):
+        return np.sqrt(ratio + 0.5) - 1.0 - 1e-9
+
+    prev, best = None, -np.inf
+    for ratio in np.linspace(1.0, 2.0, 5):
+        for spacing in np.linspace(-0.5, min(limit(ratio), 0.5), 6):
+            for th in np.linspace(40.0, 80.0, 9):
+                prev = solve(replace_all(problem, {"boundary.size_ratio": ratio, "boundary.spacing_t": spacing,
+                                                   "vibration.theta_deg": th}), warm_start=prev)
+                if prev.summary["nu_base"] >= 0.2:
+                    best = max(best, prev.summary["mass_flow_t"])
+    assert best <= r.objective_value
+    thetas = np.round(theta) + 0.5 * np.arange(-4, 5)
+    line = [solve(replace_all(problem, {"boundary.size_ratio": 1.0, "boundary.spacing_t": limit(1.0),
+                                        "vibration.theta_deg": th})) for th in thetas]
+    nu = np.array([s.summary["nu_base"] for s in line])
+    flow = np.array([s.summary["mass_flow_t"] for s in line])
+    assert np.all(np.diff(nu) > 0) and np.all(np.diff(flow[thetas >= theta]) < 0)  # feasible θ >= θ*, flow falls
+    k = int(np.argmax(nu >= 0.2))
+    crossing = thetas[k - 1] + 0.5 * (0.2 - nu[k - 1]) / (nu[k] - nu[k - 1])
+    assert abs(crossing - theta) <= 0.1
+    assert abs(np.interp(crossing, thetas, flow) - r.objective_value) <= 1e-3 * r.objective_value

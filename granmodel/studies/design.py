@@ -261,8 +261,9 @@ class _Progress(ca.Callback):
         xs = x[:self.k] if self.to_design is None else self.to_design(x[:self.k])
         design = dict(zip(self.paths, np.asarray(xs, float).tolist()))
         value = float(arg[1]) * self.factor
-        log.info("optimise round %d, IPOPT iterate %d: %s = %.8g, max |R| = %.1e, %s", self.round, self.count,
-                 self.objective, value, residual, ", ".join(f"{q} = {v:.6g}" for q, v in design.items()),
+        where = f"max |R| = {residual:.1e}" if self.n else "reduced space (the BVP solved at each point)"
+        log.info("optimise round %d, IPOPT iterate %d: %s = %.8g, %s, %s", self.round, self.count,
+                 self.objective, value, where, ", ".join(f"{q} = {v:.6g}" for q, v in design.items()),
                  extra={"design": design, "objective_value": value, "iteration": self.count, "round": self.round})
         self.count += 1
         return [0]
