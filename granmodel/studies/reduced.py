@@ -320,13 +320,17 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
         multipliers["geometry"] = {"no_touch_margin": lam}
         active["geometry"] = {"no_touch_margin": "lower" if marg is not None and abs(lam) > 1e-8
                               and marg <= 1e-6 else None}
-    solution, verified, solves = None, None, solves0
+    solution, verified, solves, notes_verify = None, None, solves0, None
     if success:
         solution = solve(replace_all(start.problem, values), warm_start=entry["solution"])
         solves += 1
         verified = float(solution.summary[objective]) if solution.converged else None
         if not solution.converged:
             success, message = False, f"the plain solve at the optimum did not converge: {solution.solver.message}"
+        elif abs(verified - outputs[objective]) > 1e-5 * max(abs(verified), 1e-3):
+            notes_verify = (f"the plain solve's {objective} ({verified:.10g}, mesh {solution.solver.mesh_intervals}) "
+                            f"differs from the optimiser's ({outputs[objective]:.10g}, the start's mesh) by more "
+                            "than 1e-5 relative: the discretisation error at the optimum")
     counts = {f"nlp_{k}": int(stats.get(f"n_call_nlp_{k}", 0)) for k in ("f", "g", "grad_f", "jac_g")}
     evaluations = {**counts, "plain_solves": solves + ev.solves, "design_points": ev.solves,
                    "sensitivities": ev.sensitivities, "failed_points": ev.failed, "nlp_rounds": 1,
@@ -335,6 +339,7 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
              f"sensitivities (implicit-function theorem), {ev.failed} trial points without a solution"] + ev.notes
     notes += [f"{q}: {n} of {ev.sensitivities} gradients differenced next to the edge of the admissible inputs "
               "(central difference on a step beside the point, not about it)" for q, n in ev.off_centre.items()]
+    notes += [notes_verify] if notes_verify else []
     result = DesignResult(
         objective=objective, maximise=maximise, vary=vary, constraints=constraints, success=bool(success),
         status=status, values=values if success else None,
