@@ -1,5 +1,6 @@
 """Input models: validation errors name the field, the condition and the bound; config formats."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,6 +10,8 @@ from pydantic import ValidationError
 from granmodel.parameters.problem import Problem
 from granmodel.parameters.vibration import HarmonicVibration, StatisticalVibration
 from granmodel.simulation import solve
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 from tests.conftest import FIG51
 
 
@@ -139,3 +142,41 @@ def test_replace_ties_comma_separated_paths():
     assert p.particles.restitution == p.boundary.restitution == 0.7
     with pytest.raises(KeyError, match="boundary.nonsense"):
         p.replace("particles.restitution,boundary.nonsense", 0.7)
+
+
+def _replaced_by_full_validation(problem: Problem, path: str, value) -> Problem:
+    """Problem.replace as it was written first: the whole problem dumped, changed and validated again."""
+    data = problem.model_dump(by_alias=True)
+    for one in path.split(","):
+        node, keys = data, one.split(".")
+        for key in keys[:-1]:
+            node = node[key]
+        if keys[-1] not in node:
+            raise KeyError(one)
+        node[keys[-1]] = value
+    return Problem.model_validate(data)
+
+
+REPLACEMENTS = [
+    ("vibration.theta_deg", 12.0), ("vibration.energy", 2), ("bed.mass_holdup", 3), ("bed.mass_holdup", -1.0),
+    ("particles.restitution", 0.8), ("particles.restitution,boundary.restitution", 0.85),
+    ("boundary.spacing_t", 0.2), ("boundary.spacing_t", 0.3), ("boundary.size_ratio", 0.5),
+    ("solver.mesh_intervals", 64), ("solver.mesh_intervals", 2), ("vibration.theta_deg", float("nan")),
+    ("vibration.frequency_hz", 60.0), ("particles.diameter_m", 0.003), ("bed.gravity_m_s2", 9.0),
+]
+
+
+@pytest.mark.parametrize("example", ["fig5_1.yaml", "fig6_driven.yaml", "conveyor_harmonic.toml"])
+@pytest.mark.parametrize("path, value", REPLACEMENTS)
+def test_replace_validates_like_a_full_validation(example, path, value):
+    """replace validates only the sections it changes; the result (or the error) is that of validating
+    the whole changed problem."""
+    problem = Problem.from_file(EXAMPLES / example)
+    outcomes = []
+    for how in (problem.replace, lambda p, v: _replaced_by_full_validation(problem, p, v)):
+        try:
+            outcomes.append(how(path, value).model_dump())
+        except (ValidationError, KeyError) as exc:
+            outcomes.append(("invalid", [e["loc"] for e in exc.errors()]) if isinstance(exc, ValidationError)
+                            else ("unknown field",))
+    assert outcomes[0] == outcomes[1]

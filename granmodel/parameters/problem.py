@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import ConfigDict, Field, SerializeAsAny, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, ValidationError, field_validator, model_validator
 
 from granmodel import registry
 from granmodel.boundaries.base import BoundaryParameters, QuadratureOptions
@@ -218,7 +218,16 @@ class Problem(InputModel):
         e = e_w together (the e = e_w sweeps of Chapters 5 and 6).  An unknown path raises
         :class:`UnknownFieldError` (an InputError and a KeyError) naming the nearest valid path.
         """
-        data = self.model_dump(by_alias=True)
+        sections = {one.strip().split(".")[0] for one in path.split(",")}
+        if not isinstance(value, str) and sections <= set(type(self).model_fields):
+            # only the sections named by the path are dumped and validated again; the others are this
+            # problem's own (immutable, validated) parts, which pydantic keeps as they are; every
+            # problem-level check runs as in a full validation
+            data = {name: getattr(self, name) for name in type(self).model_fields}
+            data.update({name: getattr(self, name).model_dump(by_alias=True) for name in sections
+                         if isinstance(getattr(self, name), BaseModel)})
+        else:  # a quantity string may need other sections (a hold-up in kg/m² needs the particles)
+            data = self.model_dump(by_alias=True)
         for one in path.split(","):
             node = data
             keys = one.strip().split(".")
