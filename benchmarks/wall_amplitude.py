@@ -2,6 +2,7 @@
 
     python benchmarks/wall_amplitude.py                     # every case, both models (~15-30 min, one core)
     python benchmarks/wall_amplitude.py --closure isotropic --only theta54_nt+90_f5
+    python benchmarks/wall_amplitude.py --render            # the markdown tables of docs/walls.md §4
 
 Each DEM case of ``benchmarks/dem_validation.json`` (examples/fig5_1.yaml with the case's changes) is given
 the harmonic floor the DEM drives at the case's frequency (``granmodel.boundaries.options.harmonic_equivalent``:
@@ -96,13 +97,68 @@ def run(name: str, closure: str) -> dict:
     return out
 
 
+LABELS = {"theta0_E4_f5": "θ = 0, E = 4, f = 5", "theta54_nt0_f5_cont": "ξ_nt = 0, f = 5 (continued run)",
+          "theta54_nt0_f3": "ξ_nt = 0, f = 3", "theta54_nt0_f8": "ξ_nt = 0, f = 8",
+          "theta54_nt+90_f3": "ξ_nt = +90°, f = 3", "theta54_nt+90_f5": "ξ_nt = +90°, f = 5",
+          "theta54_nt-90_f5": "ξ_nt = −90°, f = 5", "theta54_nt+90_f8": "ξ_nt = +90°, f = 8",
+          "theta54_nt-90_f8": "ξ_nt = −90°, f = 8"}
+ROWS = {"isotropic": [("T_sqrt_base", "T^½(0)"), ("beta", "β"), ("mass_flow_t", "mass flow")],
+        "anisotropic": [("T_sqrt_base", "T^½(0)"), ("T_n_base", "T_n(0)"), ("T_t_base", "T_t(0)"), ("beta", "β"),
+                        ("mass_flow_t", "mass flow")]}
+
+
+def _pm(d: dict) -> str:
+    import math
+    v, e = d["value"], d["error"]
+    dec = max(0, 1 - math.floor(math.log10(e)))
+    return f"{v:.{dec}f} ± {e:.{dec}f}"
+
+
+def _cell(value, dem) -> str:
+    if value is None:
+        return "—"
+    text = "0" if abs(value) < 1e-8 else f"{value:.3g}"
+    if dem is None or abs(dem["value"]) < 3.0 * dem["error"] or abs(value) < 1e-8:
+        return text
+    return f"{text} ({(value - dem['value']) / dem['value']:+.0%})"
+
+
+def render(data: dict, dem_path: Path) -> str:
+    """Markdown tables (model × case × key: DEM first slab, harmonic, leading, density only)."""
+    dem = {c["name"]: c["dem"] for c in json.loads(dem_path.read_text())["cases"]}
+    out = []
+    for closure, rows in ROWS.items():
+        out += [f"**{closure.capitalize()} model** — theory (theory − DEM)/DEM", "",
+                "| case | key | DEM (first slab) | harmonic | leading | density only | κ, λ (1/σ) |",
+                "| --- | --- | --- | --- | --- | --- | --- |"]
+        for name in CASES:
+            res = data["cases"].get(name, {}).get(closure)
+            if res is None:
+                continue
+            d = dem.get(name, {})
+            lead = res.get("leading", {})
+            grads = lead.get("floor_gradients")
+            for key, label in rows:
+                vals = [res.get(v, {}).get("summary", {}).get(key) for v in ("harmonic", "leading", "density_only")]
+                cells = [_cell(v, d.get(key)) for v in vals]
+                g = f"{grads[0]:.3f}, {grads[1]:.3f}" if grads and key == rows[0][0] else ""
+                demv = _pm(d[key]) if key in d else "not run"
+                out.append(f"| {LABELS[name]} | {label} | {demv} | " + " | ".join(cells) + f" | {g} |")
+        out.append("")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--only", action="append", help="a case name (repeatable)")
     ap.add_argument("--closure", action="append", choices=["isotropic", "anisotropic"])
     ap.add_argument("--output", default=str(ROOT / "benchmarks" / "wall_amplitude.json"))
+    ap.add_argument("--render", action="store_true", help="print the markdown tables from OUTPUT and the DEM table")
     args = ap.parse_args(argv)
     out_path = Path(args.output)
+    if args.render:
+        print(render(json.loads(out_path.read_text()), ROOT / "benchmarks" / "dem_validation.json"))
+        return 0
     data = json.loads(out_path.read_text()) if out_path.exists() else {"cases": {}}
     for closure in args.closure or ["isotropic", "anisotropic"]:
         for name in args.only or list(CASES):
