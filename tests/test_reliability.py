@@ -402,10 +402,10 @@ def test_a_raising_model_and_stop_on_error(monkeypatch):
     problem = Problem.model_validate(FIG51)
     original = sweep_module.Simulation.solve
 
-    def flaky(self, warm_start=None):
+    def flaky(self, warm_start=None, predicted=None):
         if self.problem.vibration.theta_deg == 30.0:
             raise RuntimeError("isotropic initial guess did not converge")
-        return original(self, warm_start)
+        return original(self, warm_start, predicted)
 
     monkeypatch.setattr(sweep_module.Simulation, "solve", flaky)
     values = [0.0, 30.0, 60.0]

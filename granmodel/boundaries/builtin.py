@@ -55,7 +55,7 @@ class FlatWall(Boundary):
         return [in_plane_rotation(37.0), in_plane_rotation(90.0), in_plane_mirror(0.0), in_plane_mirror(23.0)]
 
 
-def _is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
+def is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
     return spacing_t <= -1.0 or spacing_alpha <= -1.0 or angle_deg == 0.0
 
 
@@ -63,7 +63,7 @@ def _is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
 def reach(spacing_t: float, spacing_alpha: float, angle_deg: float) -> float:
     """Largest horizontal distance l from a bump centre to where a flow particle can sit, (3.60)."""
     alpha = np.radians(angle_deg)
-    if _is_ridge(spacing_t, spacing_alpha, angle_deg):
+    if is_ridge(spacing_t, spacing_alpha, angle_deg):
         return 0.5 * ridge_geometry(spacing_t, spacing_alpha, alpha)[1]
     return BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha).voronoi_cell().vertex_radius
 
@@ -80,7 +80,7 @@ def _largest_admissible(f, lo: float = -1.0, hi: float = MAX_SPACING) -> float:
 
 def degenerate_cell(spacing_t: float, spacing_alpha: float, angle_deg: float) -> str | None:
     """Message if a (non-ridge) array has a unit cell too thin to integrate (bumps all but merged), else None."""
-    if _is_ridge(spacing_t, spacing_alpha, angle_deg):
+    if is_ridge(spacing_t, spacing_alpha, angle_deg):
         return None
     lattice = BumpLattice.from_spacings(spacing_t, spacing_alpha, np.radians(angle_deg))
     if not lattice.is_degenerate:
@@ -122,7 +122,7 @@ class _BumpyParameters(BoundaryParameters):
 
 def _array_rule(spacing_t, spacing_alpha, angle_deg, size_ratio, quadrature: QuadratureOptions):
     alpha = np.radians(angle_deg)
-    if _is_ridge(spacing_t, spacing_alpha, angle_deg):
+    if is_ridge(spacing_t, spacing_alpha, angle_deg):
         direction, spacing = ridge_geometry(spacing_t, spacing_alpha, alpha)
         return ridge_rule(direction, spacing, size_ratio, quadrature.n_psi)
     lattice = BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha)
@@ -227,7 +227,7 @@ class SkewArray(Boundary):
         arrays, and ridges, are also mirror symmetric."""
         p = self.params
         out = [in_plane_rotation(180.0)]
-        if p.angle_deg == 90.0 or _is_ridge(p.spacing_t, p.spacing_alpha, p.angle_deg):
+        if p.angle_deg == 90.0 or is_ridge(p.spacing_t, p.spacing_alpha, p.angle_deg):
             if p.spacing_alpha <= -1.0:
                 out += [in_plane_mirror(p.angle_deg), in_plane_mirror(p.angle_deg + 90.0)]
             elif p.spacing_t <= -1.0 or p.angle_deg == 90.0:

@@ -24,7 +24,7 @@ beyond any box (the admissible spacing grows with the size ratio): it is a const
 its gradient a central difference of the geometry alone (no solve).  A trial point outside the admissible
 inputs, or where the BVP does not solve, is an evaluation error for IPOPT, which shortens the step.
 
-The result is a :class:`granmodel.studies.design.DesignResult` with the contract of ``optimise``: the
+The result is a :class:`granmodel.studies.design_result.DesignResult` with the contract of ``optimise``: the
 optimum only if IPOPT returns Solve_Succeeded, the constraints hold and the plain re-solve at the optimum
 (with its error estimate and refinement) converges; infeasible programs are reported as infeasible.
 docs/design.md.
@@ -41,6 +41,7 @@ from pydantic import ValidationError
 from granmodel.errors import InputError
 from granmodel.sensitivity import ParameterMap, replace_all, sensitivity
 from granmodel.simulation import Simulation
+from granmodel.studies.design_result import INFEASIBLE, DesignResult, IpoptProgress, active_sides
 
 log = logging.getLogger("granmodel.studies.design")
 
@@ -63,7 +64,7 @@ def no_touch_margin(problem, values: dict) -> float | None:
     """l_max(r) − l(Δ_t, Δ_α, α) in bump diameters (positive: admissible, (3.59)–(3.61)) of ``problem``'s bump
     array with the geometry ``values`` set (not validated: it may be negative); None for a floor that is not
     a built-in bump array or a ridge."""
-    from granmodel.boundaries.builtin import _is_ridge, reach
+    from granmodel.boundaries.builtin import is_ridge, reach
     from granmodel.geometry.lattice import no_touch_radius
 
     b = problem.boundary.model_dump()
@@ -77,7 +78,7 @@ def no_touch_margin(problem, values: dict) -> float | None:
     st = b["spacing_t"]
     sa = st if b["kind"] == "square" else b["spacing_alpha"]
     angle = 90.0 if b["kind"] == "square" else b["angle_deg"]
-    if _is_ridge(st, sa, angle) or min(st, sa) <= -1.0:
+    if is_ridge(st, sa, angle) or min(st, sa) <= -1.0:
         return None
     try:
         return float(no_touch_radius(b["size_ratio"]) - reach(float(st), float(sa), float(angle)))
@@ -238,9 +239,8 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
                      t0, solves0):
     """The reduced-space program (module docstring); called by :func:`granmodel.studies.design.optimise` with
     ``vary`` and ``constraints`` normalised and a converged ``start``; a
-    :class:`granmodel.studies.design.DesignResult`."""
+    :class:`granmodel.studies.design_result.DesignResult`."""
     from granmodel.simulation import solve
-    from granmodel.studies.design import INFEASIBLE, DesignResult, _active_sides, _Progress
 
     paths = list(vary)
     names = [objective] + [c for c in constraints if c != objective]
@@ -282,7 +282,7 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
             "show_eval_warnings": False}  # a NaN trial point is counted (failed_points) and said in the notes
     monitor = None
     if log.isEnabledFor(logging.INFO):
-        monitor = _Progress(objective, paths, len(paths), 0, int(g.shape[0]), 1.0 / factor, 1,
+        monitor = IpoptProgress(objective, paths, len(paths), 0, int(g.shape[0]), 1.0 / factor, 1,
                             to_design=lambda x: lo + span * x)
         opts["iteration_callback"] = monitor
     solver = ca.nlpsol("reduced_design", "ipopt", {"x": u, "f": y[0], "g": g}, opts)
@@ -310,7 +310,7 @@ def optimise_reduced(problem, objective, vary, constraints, maximise, start, max
             bad.append("no_touch_margin")
         if bad:
             success, message = False, f"IPOPT: {status} but the constraints {bad} do not hold at its optimum"
-    active = _active_sides(paths, vs, lam_x, vary, {c: constraints[c] for c in constraints}, outputs,
+    active = active_sides(paths, vs, lam_x, vary, {c: constraints[c] for c in constraints}, outputs,
                            lam_g[:len(constraints)])
     multipliers = {"bounds": dict(zip(paths, lam_x.tolist())),
                    "constraints": dict(zip(constraints, lam_g[:len(constraints)].tolist()))}
