@@ -132,11 +132,11 @@ def run_setup(setup: DEMSetup, out_dir, progress: bool = True, resume: bool = Tr
 
     ``ranks`` > 1 runs on that many MPI ranks (:func:`run_mpi`)."""
     if ranks is None or ranks == 1:
-        return _simulate(setup, out_dir, progress, resume)
+        return simulate_setup(setup, out_dir, progress, resume)
     return run_mpi(setup, out_dir, ranks, progress=progress, resume=resume)
 
 
-def _simulate(setup: DEMSetup, out_dir, progress: bool = True, resume: bool = True, expected_ranks: int = 1) -> dict:
+def simulate_setup(setup: DEMSetup, out_dir, progress: bool = True, resume: bool = True, expected_ranks: int = 1) -> dict:
     """The run itself, in this process (one rank of an MPI job when started by the worker)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
