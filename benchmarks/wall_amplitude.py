@@ -8,6 +8,7 @@ Each DEM case of ``benchmarks/dem_validation.json`` (examples/fig5_1.yaml with t
 the harmonic floor the DEM drives at the case's frequency (``granmodel.boundaries.options.harmonic_equivalent``:
 same β, the DEM's amplitudes and phases, so the orbit's sense is the DEM's) and solved with
 
+* ``thesis``, ``exact``: the thesis's rates and the exact Gaussian rates (§1; β only, so any frequency);
 * ``harmonic``: rates 'exact', wall_motion 'harmonic' (the phase-averaged wall of §2; it depends on β only);
 * ``leading``: the same with amplitude 'leading' and the floor gradients κ = ∂ln(νχ)/∂z, λ = ∂ln T/∂z equal to
   those of its own solution (``self_consistent_amplitude``, fixed point started from the harmonic solution's);
@@ -78,8 +79,12 @@ def run(name: str, closure: str) -> dict:
     changes, f = CASES[name]
     p = problem_of(changes, f, closure)
     t0 = time.perf_counter()
+    out = {"thesis": record(granmodel.solve(p))}
+    b = p.boundary.model_dump()
+    b.update(rates="exact")
+    out["exact"] = record(granmodel.solve(p.replace("boundary", b)))
     harm = granmodel.solve(with_wall(p))
-    out = {"harmonic": record(harm)}
+    out["harmonic"] = record(harm)
     if not harm.converged:
         return out
     k0, l0 = floor_gradients(harm)
@@ -129,8 +134,8 @@ def render(data: dict, dem_path: Path) -> str:
     out = []
     for closure, rows in ROWS.items():
         out += [f"**{closure.capitalize()} model** — theory (theory − DEM)/DEM", "",
-                "| case | key | DEM (first slab) | harmonic | leading | density only | κ, λ (1/σ) |",
-                "| --- | --- | --- | --- | --- | --- | --- |"]
+                "| case | key | DEM (first slab) | thesis | exact | harmonic | leading | density only | κ, λ (1/σ) |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for name in CASES:
             res = data["cases"].get(name, {}).get(closure)
             if res is None:
@@ -139,7 +144,8 @@ def render(data: dict, dem_path: Path) -> str:
             lead = res.get("leading", {})
             grads = lead.get("floor_gradients")
             for key, label in rows:
-                vals = [res.get(v, {}).get("summary", {}).get(key) for v in ("harmonic", "leading", "density_only")]
+                vals = [res.get(v, {}).get("summary", {}).get(key)
+                        for v in ("thesis", "exact", "harmonic", "leading", "density_only")]
                 cells = [_cell(v, d.get(key)) for v in vals]
                 g = f"{grads[0]:.3f}, {grads[1]:.3f}" if grads and key == rows[0][0] else ""
                 demv = _pm(d[key]) if key in d else "not run"
