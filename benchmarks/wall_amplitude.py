@@ -140,7 +140,8 @@ def render(data: dict, dem_path: Path) -> str:
             res = data["cases"].get(name, {}).get(closure)
             if res is None:
                 continue
-            d = dem.get(name, {})
+            cont = name + "_cont" in dem  # a continued DEM run (equilibrated longer) replaces its first run
+            d = dem.get(name + "_cont") or dem.get(name, {})
             lead = res.get("leading", {})
             grads = lead.get("floor_gradients")
             for key, label in rows:
@@ -149,7 +150,8 @@ def render(data: dict, dem_path: Path) -> str:
                 cells = [_cell(v, d.get(key)) for v in vals]
                 g = f"{grads[0]:.3f}, {grads[1]:.3f}" if grads and key == rows[0][0] else ""
                 demv = _pm(d[key]) if key in d else "not run"
-                out.append(f"| {LABELS[name]} | {label} | {demv} | " + " | ".join(cells) + f" | {g} |")
+                lab = LABELS[name] + (" (continued run)" if cont else "")
+                out.append(f"| {lab} | {label} | {demv} | " + " | ".join(cells) + f" | {g} |")
         out.append("")
     return "\n".join(out)
 
