@@ -429,7 +429,7 @@ def test_amplitude_needs_a_harmonic_vibration():
 @pytest.mark.slow
 def test_amplitude_through_the_isotropic_model_follows_the_orbit():
     """Elliptical orbit, isotropic model: the mass flow follows the orbit's sense (+ for ξ_nt = +90°), reverses
-    with it, and is zero without the correction; the slip solves M_t = 0 to round-off (~3 min: one harmonic
+    with it, and is zero without the correction; the slip solves M_t = 0 to round-off (~1 min: one harmonic
     build)."""
     from granmodel.boundaries.options import harmonic_equivalent
 
