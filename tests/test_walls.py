@@ -427,18 +427,23 @@ def test_amplitude_needs_a_harmonic_vibration():
 
 
 @pytest.mark.slow
-def test_amplitude_through_the_isotropic_model_follows_the_orbit():
-    """Elliptical orbit, isotropic model: the mass flow follows the orbit's sense (+ for ξ_nt = +90°), reverses
-    with it, and is zero without the correction; the slip solves M_t = 0 to round-off (~1 min: one harmonic
-    build)."""
+@pytest.mark.parametrize("closure", ["isotropic", "anisotropic"])
+def test_amplitude_through_the_models_follows_the_orbit(closure):
+    """Elliptical orbit, both models: the mass flow follows the orbit's sense (+ for ξ_nt = +90°) and reverses
+    with it (the harmonic wall alone gives zero, test_walls' section 2); the isotropic slip solves M_t = 0 to
+    round-off, the anisotropic base residuals vanish (~1 min each: one harmonic build)."""
     from granmodel.boundaries.options import harmonic_equivalent
 
     flows = {}
     for nt in (90.0, -90.0):
-        harm = harmonic_equivalent(_problem("thesis", nt=nt), 5.0)
+        harm = harmonic_equivalent(_problem("thesis", nt=nt, closure=closure), 5.0)
         sol = granmodel.solve(harm.replace("boundary", _amplitude_boundary(harm)))
-        assert sol.converged and not sol.flags
-        assert max(sol.solver.boundary_residuals["slip_t"], sol.solver.boundary_residuals["slip_tau"]) < 1e-13
+        assert sol.converged and not sol.flags, sol.solver.message
+        res = sol.solver.boundary_residuals
+        if closure == "isotropic":
+            assert max(res["slip_t"], res["slip_tau"]) < 1e-13
+        else:
+            assert all(abs(v) < 1e-8 for v in res.values())
         flows[nt] = sol.summary["mass_flow_t"]
     assert flows[90.0] > 0.05
     assert flows[-90.0] == pytest.approx(-flows[90.0], rel=1e-6)
