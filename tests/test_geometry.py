@@ -733,3 +733,15 @@ def test_printed_orientation_describes_reflected_array():
     np.testing.assert_allclose(m_printed, reflect @ m_true @ reflect.T, atol=1e-12)
     assert m_true[0, 1] == pytest.approx(-0.0129904, abs=1e-7)
     assert m_printed[0, 1] == pytest.approx(-0.0194856, abs=1e-7)
+
+
+def test_reach_of_an_all_but_merged_array_is_its_ridge_limit():
+    """A cell factor 1 + Δ below THIN_CELL (the Voronoi construction has no vertices there; found by the
+    invalid-input property test at Δ_α = −1 + 4.5e-14, Δ_t = 79, α = 31.8°): the ridge's reach, continuous
+    with the array's as the factor goes to zero."""
+    from granmodel.boundaries.builtin import reach
+
+    ridge = reach(79.240998, -1.0, 31.818052)
+    assert reach(79.240998, -0.9999999999999551, 31.818052) == ridge
+    assert abs(reach(79.240998, -1.0 + 1e-6, 31.818052) - ridge) < 1e-3 * ridge
+    assert abs(reach(0.3, -1.0 + 1e-7, 60.0) - reach(0.3, -1.0, 60.0)) < 1e-6

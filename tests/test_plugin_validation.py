@@ -12,7 +12,7 @@ from granmodel.geometry.quadrature import CollisionRule
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import solve
 from granmodel.testing import check_boundary, check_closure
-from granmodel.testing.strategies import ARRAY_FAMILIES, array_families, invalid_model_data
+from granmodel.testing.strategies import ARRAY_FAMILIES, BOUNDARY_RANGES, array_families, invalid_model_data
 from tests.conftest import FIG51, budget, unit_settings
 
 BUILTIN_CLOSURES = ["isotropic", "anisotropic", "dense"]
@@ -130,7 +130,7 @@ def test_skipped_properties_are_not_a_pass(capsys):
 
 
 @unit_settings()
-@given(invalid_model_data(SkewParameters))
+@given(invalid_model_data(SkewParameters, BOUNDARY_RANGES))  # the wall options at their defaults, as the checks draw them
 def test_invalid_boundary_inputs_are_rejected(data):
     with pytest.raises(ValidationError):
         SkewParameters.model_validate(data)

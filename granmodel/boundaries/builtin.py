@@ -55,6 +55,9 @@ class FlatWall(Boundary):
         return [in_plane_rotation(37.0), in_plane_rotation(90.0), in_plane_mirror(0.0), in_plane_mirror(23.0)]
 
 
+THIN_CELL = 1e-9  # a cell factor 1 + Δ_t, 1 + Δ_α or sin α below this: reach takes the ridge limit
+
+
 def is_ridge(spacing_t: float, spacing_alpha: float, angle_deg: float) -> bool:
     return spacing_t <= -1.0 or spacing_alpha <= -1.0 or angle_deg == 0.0
 
@@ -65,7 +68,15 @@ def reach(spacing_t: float, spacing_alpha: float, angle_deg: float) -> float:
     alpha = np.radians(angle_deg)
     if is_ridge(spacing_t, spacing_alpha, angle_deg):
         return 0.5 * ridge_geometry(spacing_t, spacing_alpha, alpha)[1]
-    return BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha).voronoi_cell().vertex_radius
+    lattice = BumpLattice.from_spacings(spacing_t, spacing_alpha, alpha)
+    factors = {"t": 1.0 + spacing_t, "alpha": 1.0 + spacing_alpha, "angle": abs(np.sin(alpha))}
+    thinnest = min(factors, key=factors.get)
+    if lattice.is_degenerate or factors[thinnest] < THIN_CELL:
+        # bumps all but merged (the Voronoi construction has no vertices): the ridge limit of the same array,
+        # continuous with the lattice's reach as the thinnest factor goes to zero
+        return reach(-1.0 if thinnest == "t" else spacing_t, -1.0 if thinnest == "alpha" else spacing_alpha,
+                     0.0 if thinnest == "angle" else angle_deg)
+    return lattice.voronoi_cell().vertex_radius
 
 
 def _largest_admissible(f, lo: float = -1.0, hi: float = MAX_SPACING) -> float:

@@ -89,14 +89,15 @@ def model_strategy(model: type[BaseModel], ranges: dict | None = None):
     return st.fixed_dictionaries(fields).map(lambda d: _try(model, d)).filter(lambda m: m is not None)
 
 
-def invalid_model_data(model: type[BaseModel]):
-    """Dictionaries valid except for one numeric field pushed beyond its bound (rejected by the model)."""
+def invalid_model_data(model: type[BaseModel], ranges: dict | None = None):
+    """Dictionaries valid except for one numeric field pushed beyond its bound (rejected by the model);
+    ``ranges``: strategies of some fields for the valid draw (as :func:`model_strategy`)."""
     numeric = [(n, f) for n, f in model.model_fields.items()
                if f.annotation in (float, int) and (_bounds(f)[0] is not None or _bounds(f)[2] is not None)]
 
     @st.composite
     def build(draw):
-        valid = draw(model_strategy(model)).model_dump(by_alias=True)
+        valid = draw(model_strategy(model, ranges)).model_dump(by_alias=True)
         name, field = draw(st.sampled_from(numeric))
         lo, _, hi, _ = _bounds(field)
         choices = ([lo - draw(st.floats(1e-6, 10.0))] if lo is not None else []) + \
