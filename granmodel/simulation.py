@@ -215,7 +215,7 @@ class Simulation:
         X = result.x.copy()
         out = self.model.outputs(self.compiled, X, self.p, self.setup)
         summary = self._summary(self.model, self.compiled, X, self.p, out)
-        r = np.asarray(self.compiled.residual(X, self.p)).ravel()
+        r = self.compiled.residual_values(X, self.p)
         residuals = self.compiled.boundary_residuals(r)
         residuals.update(self.model.boundary_diagnostics(out, self.setup))
         flags = list(self.model.flags(out, self.setup))

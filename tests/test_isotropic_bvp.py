@@ -102,7 +102,7 @@ def test_warm_start_reproduces_cold_solution():
     sim = Simulation(problem_with(vibration__theta_deg=60.0))
     warm = sim.solve(warm_start=cold)
     fresh = Simulation(problem_with(vibration__theta_deg=60.0)).solve()
-    assert warm.converged and warm.solver.method == "casadi-fast-newton"
+    assert warm.converged and warm.solver.method.startswith("chord-newton")  # the warm fast path, not damped Newton
     for key in ["T_sqrt_base", "beta", "nu_max"]:
         assert warm.summary[key] == pytest.approx(fresh.summary[key], rel=1e-9)
 

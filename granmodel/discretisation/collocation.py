@@ -14,10 +14,55 @@ build serves every parameter value of a sweep.
 """
 from __future__ import annotations
 
+import threading
 import time
 
 import casadi as ca
 import numpy as np
+
+
+class NumericFunction:
+    """A CasADi Function evaluated numpy in, numpy out through CasADi's buffer API: no DM conversion of
+    the inputs or outputs (for the residual of a 2 864-unknown problem that halves the cost of a call).
+    Inputs are copied into buffers and outputs out of them, so the arrays given and returned are the
+    caller's; one set of buffers per thread."""
+
+    def __init__(self, function: ca.Function):
+        self.function = function
+        self._local = threading.local()
+
+    def _state(self):
+        state = getattr(self._local, "state", None)
+        if state is None:
+            f = self.function
+            buf, run = f.buffer()
+            ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+            outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+            for i, a in enumerate(ins):
+                buf.set_arg(i, memoryview(a))
+            for i, o in enumerate(outs):
+                buf.set_res(i, memoryview(o))
+            dense = [f.sparsity_out(i).is_dense() for i in range(f.n_out())]
+            rows = [None if d else np.array(f.sparsity_out(i).row()) for i, d in enumerate(dense)]
+            state = self._local.state = (buf, run, ins, outs, rows)
+        return state
+
+    def __call__(self, *args) -> list:
+        """The outputs (dense numpy vectors, in the function's column-major order) at the inputs ``args``
+        (array-likes of the inputs' sizes)."""
+        _, run, ins, outs, rows = self._state()
+        for buffer, value in zip(ins, args):
+            buffer[:] = np.asarray(value, float).ravel(order="F")
+        run()
+        result = []
+        for k, out in enumerate(outs):
+            if rows[k] is None:
+                result.append(out.copy())
+            else:  # a sparse column output: its nonzeros scattered into the dense vector
+                full = np.zeros(self.function.size1_out(k))
+                full[rows[k]] = out
+                result.append(full)
+        return result
 
 
 def legendre_tableau(degree: int):
@@ -102,8 +147,9 @@ class CollocationProblem:
         if R.shape[0] != self.n_unknowns:
             raise RuntimeError(f"{R.shape[0]} equations for {self.n_unknowns} unknowns")
         self.residual = ca.Function("residual", [X, p], [R])
+        self._residual_values = NumericFunction(self.residual)
         J = ca.jacobian(R, X)
-        self._jacobian_values = ca.Function("jacobian_values", [X, p], [R, ca.vertcat(*J.nonzeros())])
+        self._jacobian_values = NumericFunction(ca.Function("jacobian_values", [X, p], [R, ca.vertcat(*J.nonzeros())]))
         sparsity = J.sparsity()
         self._csc_structure = (np.array(sparsity.row()), np.array(sparsity.colind()), J.shape)
         self.jacobian_nnz = J.nnz()
@@ -115,13 +161,17 @@ class CollocationProblem:
         """max |R| over the rows of each named boundary block."""
         return {name: float(np.max(np.abs(r[rows]))) for name, rows in self.residual_rows.items()}
 
+    def residual_values(self, X, p) -> np.ndarray:
+        """R(X; p) as a numpy vector (:attr:`residual`, evaluated without DM conversions)."""
+        return self._residual_values(X, p)[0]
+
     def residual_and_jacobian(self, X, p):
         """R (numpy) and the Jacobian as scipy CSC (CasADi's column-compressed pattern, no conversion)."""
         import scipy.sparse as sp
 
         r, values = self._jacobian_values(X, p)
         row, colind, shape = self._csc_structure
-        return np.asarray(r).ravel(), sp.csc_matrix((np.asarray(values).ravel(), row, colind), shape=shape)
+        return r, sp.csc_matrix((values, row, colind), shape=shape)
 
     # --- layout ------------------------------------------------------------------------
     @property

@@ -19,7 +19,6 @@ import warnings
 import weakref
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 import scipy.sparse.linalg as spla
 
@@ -42,7 +41,7 @@ class NewtonResult:
 
 
 def _residual(problem, x, p) -> np.ndarray:
-    return np.asarray(problem.residual(x, p)).ravel()
+    return problem.residual_values(x, p)
 
 
 def _norm(r: np.ndarray) -> float:
@@ -68,7 +67,7 @@ class NewtonSolver:
     def solve(self, problem, x0: np.ndarray, p, fast: bool = True, max_iterations: int | None = None) -> NewtonResult:
         """Solve the collocation system from ``x0`` (fast full-step Newton, then damped Newton)."""
         its = self.max_iterations if max_iterations is None else max_iterations
-        p = p if isinstance(p, ca.DM) else ca.DM(p)  # converted once, not at every residual evaluation
+        p = np.asarray(p, float).ravel()  # converted once, not at every residual evaluation
         if fast and problem.fast_method == "chord":
             res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem))
             if lu is not None:

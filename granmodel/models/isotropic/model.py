@@ -54,6 +54,7 @@ class IsotropicFreeSurface(Model):
     algebraics = NamedLayout([("logit_nu", 1)])  # λ = logit(ν/ν_m)
     summary_outputs = SUMMARY
     profile_outputs = COMMON_PROFILES
+    fast_method = "chord"  # warm starts: SuperLU chord Newton from the neighbour's factors, 2x CasADi's sparse QR here
     from granmodel.models.isotropic.symbolic import symbolic_summary  # noqa: E402  (exact sensitivities)
 
     @classmethod
