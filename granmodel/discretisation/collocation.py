@@ -49,10 +49,14 @@ class NumericFunction:
 
     def __call__(self, *args) -> list:
         """The outputs (dense numpy vectors, in the function's column-major order) at the inputs ``args``
-        (array-likes of the inputs' sizes)."""
+        (array-likes of the inputs' sizes; for a mapped function an input of one point's size is repeated
+        for every point, as CasADi does)."""
         _, run, ins, outs, rows = self._state()
         for buffer, value in zip(ins, args):
-            buffer[:] = np.asarray(value, float).ravel(order="F")
+            value = np.asarray(value, float).ravel(order="F")
+            if value.size != buffer.size and value.size and buffer.size % value.size == 0:
+                value = np.tile(value, buffer.size // value.size)  # a mapped function's repeated input
+            buffer[:] = value
         run()
         result = []
         for k, out in enumerate(outs):

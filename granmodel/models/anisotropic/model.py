@@ -38,6 +38,7 @@ import numpy as np
 from granmodel.boundaries import options as wall_options
 from granmodel.closures.base import ClosureSpec
 from granmodel.closures.tensor import as_sx
+from granmodel.discretisation.collocation import NumericFunction
 from granmodel.discretisation.meshes import zeta_mesh
 from granmodel.errors import NotConvergedError
 from granmodel.layout import NamedLayout, deviator_from_pairs, trace_and_deviator
@@ -123,6 +124,12 @@ class AnisotropicFreeSurface(Model):
         if (name, n) not in self._mapped:
             self._mapped[name, n] = self._functions[name].map(n)
         return self._mapped[name, n]
+
+    def mapped_values(self, name: str, n: int) -> NumericFunction:
+        """:meth:`mapped` for numbers: numpy in and out without DM conversions (the evaluator's batches)."""
+        if (name, n, "numeric") not in self._mapped:
+            self._mapped[name, n, "numeric"] = NumericFunction(self.mapped(name, n))
+        return self._mapped[name, n, "numeric"]
 
     def _local_function(self):
         """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), h): built once;

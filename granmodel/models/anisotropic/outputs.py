@@ -75,16 +75,17 @@ class AnisotropicOutputs(Outputs):
     def _local(self, zeta, y, lam):
         """du/dz (n, 2), gradients (n, 6), dq/dz (n, 6), h (n,) at many points at once."""
         zeta = np.atleast_1d(np.asarray(zeta, float))
-        out = self.model.mapped("local", len(zeta))(zeta[None, :], np.asarray(y, float).T, np.asarray(lam)[None, :],
-                                                     self._lp)
-        du, g, rate, h = (np.asarray(o) for o in out)
+        n = len(zeta)
+        # mapped inputs and outputs are (size, n) matrices, column-major: point by point
+        out = self.model.mapped_values("local", n)(zeta, np.asarray(y, float).ravel(), np.asarray(lam, float), self._lp)
+        du, g, rate, h = (o.reshape(-1, n, order="F") for o in out)
         return du.T, g.T, rate.T, h.ravel()
 
     def _refined_logit(self, zeta, y, lam):
         """Two Newton steps on ln P_33(y, λ) = ln(m_t cos Φ) − ζ (4.6) from the interpolated λ."""
         with np.errstate(invalid="ignore", divide="ignore"):  # unconverged states may give P_33 <= 0 (NaN)
-            fn = self.model.mapped("refine_logit", len(lam))
-            return np.asarray(fn(zeta[None, :], np.asarray(y, float).T, lam[None, :], self._lp)).ravel()
+            fn = self.model.mapped_values("refine_logit", len(lam))
+            return fn(zeta, np.asarray(y, float).ravel(), np.asarray(lam, float), self._lp)[0]
 
     def state(self, zeta):
         """States y (n, 14), λ (n,) at ζ (the end values of λ are unknowns of the solve)."""

@@ -24,6 +24,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from granmodel.discretisation.collocation import NumericFunction
 from granmodel.models.isotropic.outputs import MASS_FRACTION_HEIGHT, scan_points
 from granmodel.models.outputs import slip_direction_deg
 from granmodel.models.symbolic import lagrange_basis
@@ -122,8 +123,8 @@ class IsotropicCompiledSummary:
         self._scan_matrices = compiled.interpolation_matrices(self.scan)
         self._height_matrices = compiled.interpolation_matrices(self._height_points)
         self._Ltop, _ = compiled.interpolation_matrices(np.array([1.0]))
-        self._point = point.map(len(self.scan))  # every field on the scan (it starts at the floor x = 0)
-        self._height = height.map(len(self._height_points))  # h only at the height rule's nodes
+        self._point = NumericFunction(point.map(len(self.scan)))  # every field on the scan (from the floor x = 0)
+        self._height = NumericFunction(height.map(len(self._height_points)))  # h only at the height rule's nodes
         index = {k: np.rint(v).astype(int) for k, v in compiled.unpack(np.arange(compiled.n_unknowns, dtype=float)).items()}
         self._interval_states = np.concatenate([index["nodes"][:-1, None, :], index["states"]], axis=1)
         self._interval_algebraic = index["algebraic"]
@@ -137,12 +138,11 @@ class IsotropicCompiledSummary:
         m = self.model
         P = m.parameters.unpack(pv)
         m_t, e = float(P["m_t"]), float(P["e"])
-        ns, na = m.states.size, m.algebraics.size
         Ly, La = self._scan_matrices
-        scan = np.asarray(self._point((Ly @ X).reshape(-1, ns).T, (La @ X).reshape(-1, na).T, self.scan, m_t, e))
+        # the mapped inputs are (n, points) matrices, column-major: point by point, as Ly @ X stacks them
+        scan = self._point(Ly @ X, La @ X, self.scan, m_t, e)[0].reshape(len(POINT_FIELDS), -1, order="F")
         Ly, La = self._height_matrices
-        h = np.asarray(self._height((Ly @ X).reshape(-1, ns).T, (La @ X).reshape(-1, na).T, self._height_points,
-                                    m_t, e)).ravel()
+        h = self._height(Ly @ X, La @ X, self._height_points, m_t, e)[0]
         w_top = float(np.exp((self._Ltop @ X)[self._ln_w]))
         h_top = w_top * w_top
         ng, gauss_x = self._n_gauss, self._gauss
