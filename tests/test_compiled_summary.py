@@ -120,3 +120,30 @@ def test_the_batched_anisotropic_summary_is_the_point_by_point_one(case):
                 "T_n_base": f["T_n"][0], "T_t_base": f["T_t"][0], "u_t_top": f["u_t"][1]}
     worst = {k: _relative(batched[k], float(v)) for k, v in expected.items()}
     assert max(worst.values()) < 1e-12, worst
+
+
+def test_numeric_functions_match_casadi_and_survive_copies():
+    """NumericFunction (numpy in/out through CasADi's buffers) gives the Function's values, a sparse output
+    scattered into its dense vector, a repeated mapped input tiled; a solution holding one deep-copies."""
+    import copy
+    import pickle
+
+    import casadi as ca
+
+    from granmodel.discretisation.collocation import NumericFunction
+
+    x, c = ca.SX.sym("x", 3), ca.SX.sym("c", 2)
+    sparse = ca.vertcat(x[0] * c[0], ca.SX(1, 1), x[2] + c[1])  # a structural zero in the middle
+    f = ca.Function("f", [x, c], [sparse, ca.sumsqr(x)])
+    num = NumericFunction(f)
+    got = num([1.0, 2.0, 3.0], [4.0, 5.0])
+    assert np.array_equal(got[0], [4.0, 0.0, 8.0]) and got[1][0] == 14.0
+    mapped = NumericFunction(f.map(4))
+    xs = np.arange(12.0)
+    out = mapped(xs, [4.0, 5.0])[0].reshape(3, 4, order="F")
+    ref = np.asarray(f.map(4)(xs.reshape(4, 3).T, ca.DM([4.0, 5.0]))[0])
+    assert np.array_equal(out, ref)
+    for clone in (copy.deepcopy(num), pickle.loads(pickle.dumps(num))):
+        assert np.array_equal(clone([1.0, 2.0, 3.0], [4.0, 5.0])[0], got[0])
+    sol = Simulation(Problem.model_validate(DRIVEN)).solve()
+    assert copy.deepcopy(sol).summary == sol.summary

@@ -31,6 +31,12 @@ class NumericFunction:
         self.function = function
         self._local = threading.local()
 
+    def __getstate__(self) -> dict:  # copies and pickles carry the function, not this thread's buffers
+        return {"function": self.function}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["function"])
+
     def _state(self):
         state = getattr(self._local, "state", None)
         if state is None:
@@ -43,7 +49,7 @@ class NumericFunction:
             for i, o in enumerate(outs):
                 buf.set_res(i, memoryview(o))
             dense = [f.sparsity_out(i).is_dense() for i in range(f.n_out())]
-            rows = [None if d else np.array(f.sparsity_out(i).row()) for i, d in enumerate(dense)]
+            rows = [None if d else np.array(f.sparsity_out(i).find()) for i, d in enumerate(dense)]  # column-major
             state = self._local.state = (buf, run, ins, outs, rows)
         return state
 
@@ -62,8 +68,8 @@ class NumericFunction:
         for k, out in enumerate(outs):
             if rows[k] is None:
                 result.append(out.copy())
-            else:  # a sparse column output: its nonzeros scattered into the dense vector
-                full = np.zeros(self.function.size1_out(k))
+            else:  # a sparse output: its nonzeros scattered into the dense (column-major) vector
+                full = np.zeros(self.function.numel_out(k))
                 full[rows[k]] = out
                 result.append(full)
         return result
