@@ -43,6 +43,8 @@ from granmodel.models.common import logit_packing, wall_parameters, wall_symbols
 from granmodel.models.isotropic.compiled_summary import IsotropicCompiledSummary, peak_function, point_function
 from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, IsotropicOutputs
 
+LOGIT_NEWTON_STEPS = 3  # after the bisection of logit_from_pressure
+
 
 class IsotropicFreeSurface(Model):
     """Chapter 5: isotropic nearly elastic bed, exact free surface in the mass coordinate."""
@@ -167,18 +169,25 @@ class IsotropicFreeSurface(Model):
 
     # --- numeric helpers (numpy) --------------------------------------------------------
     def logit_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
-        """λ = logit(ν/ν_m) solving p(ν, T) = pressure > 0: bisection on λ ∈ [−800, 80] (vectorised)."""
+        """λ = logit(ν/ν_m) solving p(ν, T) = pressure > 0 (vectorised): bisection on λ ∈ [−800, 80] to a
+        bracket of 1.3e-5 (26 halvings; log p is increasing in λ), then :data:`LOGIT_NEWTON_STEPS` Newton steps
+        (:meth:`refine_logit`), each kept only if finite and inside the bracket — round-off from a bracket that
+        narrow, where bisection alone needs 72 halvings."""
         pressure = np.asarray(pressure, float)
         T = np.broadcast_to(np.asarray(T, float), pressure.shape)
         lo = np.full(pressure.shape, -800.0)
         hi = np.full(pressure.shape, 80.0)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-            for _ in range(72):
+            for _ in range(26):
                 mid = 0.5 * (lo + hi)
                 above = self.log_pressure(mid, T, e) > np.log(pressure)
                 hi = np.where(above, mid, hi)
                 lo = np.where(above, lo, mid)
-        return 0.5 * (lo + hi)
+            lam = 0.5 * (lo + hi)
+            for _ in range(LOGIT_NEWTON_STEPS):
+                step = self.refine_logit(lam, pressure, T, e, steps=1)
+                lam = np.where(np.isfinite(step) & (step >= lo) & (step <= hi), step, lam)
+        return lam
 
     def log_pressure(self, lam, T, e):
         """log p(ν(λ), T) for numpy λ (real or complex)."""
