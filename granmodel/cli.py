@@ -391,7 +391,7 @@ def cmd_figures(args) -> int:
             print(f"  {number:6s} {title}")
         return EXIT_OK
     only = [n.strip() for n in args.only.split(",") if n.strip()] if args.only is not None else None
-    failures = make_figures(Path(args.out), only=only, progress=not args.quiet)
+    failures = make_figures(Path(args.out), only=only, progress=not args.quiet, workers=args.workers)
     return EXIT_FLAGGED if failures else EXIT_OK
 
 
@@ -691,6 +691,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="figures")
     p.add_argument("--only", help="comma-separated figure numbers, e.g. 2.9,5.1,5.8")
     p.add_argument("--list", action="store_true", help="list the figure numbers and titles and exit")
+    p.add_argument("--workers", type=_number_option("--workers", 1, 1024, integer=True, what="a number of processes"),
+                   help="draw the figures on a pool of this many processes (default: one, in this process)")
     p.set_defaults(func=cmd_figures)
     p = sub.add_parser("relax", help="relaxation of a homogeneous anisotropic state (Section 2.4)")
     p.add_argument("--restitution", required=True, help="e, 0 <= e <= 1",

@@ -62,3 +62,20 @@ def test_an_interrupted_map_keeps_the_rows_it_finished(monkeypatch, tmp_path):
 def test_workers_must_be_a_positive_whole_number():
     with pytest.raises(InputError, match="workers"):
         grid_sweep(Problem.model_validate(FIG51), AXES, progress=False, workers=0)
+
+
+def test_figures_on_a_process_pool_write_what_a_serial_run_writes(tmp_path):
+    """granmodel figures --workers: the figure jobs on a pool give the serial run's JSON tables."""
+    import json
+
+    from granmodel.figures import figure_jobs, make_figures
+
+    only = ["2.1", "2.2", "5.6"]  # 5.6 shares its sweep with 5.5 and 5.7: their group is one job
+    assert ("5.5", "5.6", "5.7") in figure_jobs()
+    make_figures(tmp_path / "serial", only=only, progress=False)
+    make_figures(tmp_path / "pool", only=only, progress=False, workers=2)
+    serial = sorted(p.name for p in (tmp_path / "serial").iterdir())
+    assert serial == sorted(p.name for p in (tmp_path / "pool").iterdir()) and len(serial) >= 6
+    for name in serial:
+        if name.endswith(".json"):
+            assert json.loads((tmp_path / "serial" / name).read_text()) == json.loads((tmp_path / "pool" / name).read_text())

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import logging
+import time
 from pathlib import Path
 
 from granmodel.errors import InputError
@@ -69,17 +70,52 @@ def check_only(only) -> list | None:
     return only
 
 
-def make_figures(out: Path, only=None, progress: bool = True) -> list:
+def figure_jobs() -> list:
+    """Every figure number in the groups one run draws together (a profile pair such as 5.1/5.2, figures
+    that share a sweep such as 6.15–6.17), the costliest chapter first: the units of work of
+    ``make_figures(workers=N)``."""
+    return chapter6.jobs() + chapter5.jobs() + [(n,) for n in chapter2.NUMBERS]
+
+
+def _make_job(out: Path, numbers: list) -> tuple:
+    """One job in a worker process: (its failed points, its wall time)."""
+    t0 = time.perf_counter()
+    return make_figures(out, only=numbers, progress=False), time.perf_counter() - t0
+
+
+def make_figures(out: Path, only=None, progress: bool = True, workers: int | None = None) -> list:
     """Write each figure as PNG + JSON into ``out``; return the failed points (each also logged as a
     warning).  Progress: one INFO record per figure on this package's loggers ("Fig 5.5: wrote
     …/fig5_5.png, …/fig5_5.json (2.3 s)").
 
     ``only``: figure numbers to make (all if None); an unknown number is an :class:`InputError`
-    raised before anything is computed or written."""
+    raised before anything is computed or written.  ``workers``: draw the :func:`figure_jobs` on a pool of
+    that many processes (each builds and caches its own compiled problems; the files are the same as a
+    serial run's, one job per group, logged as each job finishes)."""
     only = check_only(only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if workers is not None and workers > 1:
+        return _make_on_pool(out, only, workers)
     failures = chapter2.make(out, only) + chapter5.make(out, only, progress) + chapter6.make(out, only, progress)
+    for item in failures:
+        log.warning("failed: %s", item)
+    return failures
+
+
+def _make_on_pool(out: Path, only, workers: int) -> list:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    wanted = [[n for n in job if only is None or n in only] for job in figure_jobs()]
+    wanted = [job for job in wanted if job]
+    failures = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = [(job, pool.submit(_make_job, out, job)) for job in wanted]
+        for job, future in futures:  # in job order: the same failures list as a serial run, reordered by job
+            failed, seconds = future.result()
+            log.info("Figs %s: written in a worker (%.1f s)", "/".join(job), seconds)
+            failures += failed
     for item in failures:
         log.warning("failed: %s", item)
     return failures

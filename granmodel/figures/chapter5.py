@@ -143,6 +143,26 @@ def make(out: Path, only=None, progress: bool = True) -> list:
     return _profile_figures(out, only) + sweep_figures(out, SWEEP_FIGURES, _config, only, progress)
 
 
+def sweep_groups(figures, config) -> list:
+    """The numbers of ``figures`` (SweepFigures) in groups that share a sweep (drawn by one run of
+    :func:`sweep_figures`, which solves a shared sweep once), in the figures' order."""
+    groups = []  # [(numbers, sweep keys)]
+    for fig in figures:
+        keys = {(config({**fig.common, **o}).model_dump_json(), fig.path, tuple(fig.values)) for o in fig.series.values()}
+        joined = [g for g in groups if g[1] & keys]
+        numbers = [n for g in joined for n in g[0]] + [fig.number]
+        for g in joined:
+            keys |= g[1]
+            groups.remove(g)
+        groups.append((numbers, keys))
+    return [tuple(numbers) for numbers, _ in groups]
+
+
+def jobs() -> list:
+    """This chapter's figures in groups drawn together (a profile figure pair, figures sharing a sweep)."""
+    return [tuple(fig.numbers) for fig in PROFILE_FIGURES] + sweep_groups(SWEEP_FIGURES, _config)
+
+
 def sweep_figures(out: Path, figures, config, only=None, progress: bool = True) -> list:
     """Draw each :class:`SweepFigure` (series of sweeps of ``config(overrides)``); return failed points."""
     failures, done = [], {}  # figures drawing the same sweep (e.g. 6.15–6.17) share one run

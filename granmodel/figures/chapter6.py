@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 
 from granmodel.closures.velocity_distribution import marginal_distribution
 from granmodel.figures._progress import made
-from granmodel.figures.chapter5 import SweepFigure, sweep_figures
+from granmodel.figures.chapter5 import SweepFigure, sweep_figures, sweep_groups
 from granmodel.figures.chapter5 import _config as chapter5_config
 from granmodel.io import atomic_write_json
 from granmodel.models.base import Output
@@ -225,6 +225,12 @@ def _optimum_theta(out: Path, only, progress: bool) -> list:
         atomic_write_json(out / "fig6_38.json", rows)
         written += [out / "fig6_38.png", out / "fig6_38.json"]
     return [f"6.38 Δ_t={r['spacing_t']:g}: {r['message']}" for r in rows if not r["converged"]]
+
+
+def jobs() -> list:
+    """This chapter's figures in groups drawn together (6.1 with 6.3, profile sets, figures sharing a sweep)."""
+    return ([("6.1", "6.3")] + [tuple(spec[0]) for spec in PROFILES] + sweep_groups(SWEEPS, _config)
+            + [("6.38",)])
 
 
 def make(out: Path, only=None, progress: bool = True) -> list:
