@@ -66,11 +66,14 @@ EXTRA = [
     ("theta54_nt+90_f3", "θ = 54.74°, ξ_nt = +90°, frequency 3", {**TILTED, NT: 90.0}, {"frequency": 3.0}),
     ("theta54_nt+90_f8", "θ = 54.74°, ξ_nt = +90°, frequency 8", {**TILTED, NT: 90.0}, {"frequency": 8.0}),
     ("theta54_nt-90_f8", "θ = 54.74°, ξ_nt = −90°, frequency 8", {**TILTED, NT: -90.0}, {"frequency": 8.0}),
-    # at frequency 3 both flows were still rising through the five blocks: 100 more time units, as for f = 5
+    # at frequency 3 (both orbits) and 8 (driven) the flows were still rising through the five blocks: 100 more
+    # time units, as for f = 5
     ("theta54_nt0_f3_cont", "θ = 54.74°, ξ_nt = 0, frequency 3, continued", {**TILTED, NT: 0.0},
      {"frequency": 3.0, "continue_from": "theta54_nt0_f3"}),
     ("theta54_nt+90_f3_cont", "θ = 54.74°, ξ_nt = +90°, frequency 3, continued", {**TILTED, NT: 90.0},
      {"frequency": 3.0, "continue_from": "theta54_nt+90_f3"}),
+    ("theta54_nt0_f8_cont", "θ = 54.74°, ξ_nt = 0, frequency 8, continued", {**TILTED, NT: 0.0},
+     {"frequency": 8.0, "continue_from": "theta54_nt0_f8"}),
 ]
 
 # (key, label, theories that define it) for the tables
