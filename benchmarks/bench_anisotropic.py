@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, timed
+from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, profile_table, timed
 
 from granmodel import NewtonSolver, Problem, sweep
 
@@ -44,6 +44,7 @@ def main() -> dict:
         "sweep50_full_api_s": api_s,
         "sweep50_full_api_meshes": sorted({s.solver.mesh_intervals for s in api.solutions}),
         "sweep50_full_api_failures": len(api.failures),
+        "full_api_profile": profile_table(problem, thetas),
         "notes": "warm re-solve: chord Newton from the previous solution, starting from the previous point's "
                  "LU factors as a sweep does (fresh_factors: factoring first); cold solve includes the "
                  "isotropic initial guess and the half-mesh error estimate (a second build); the full-API "
@@ -56,5 +57,10 @@ def main() -> dict:
 if __name__ == "__main__":
     rep = main()
     for k, v in rep.items():
-        print(f"{k:32s} {v}")
+        if isinstance(v, list) and v and isinstance(v[0], dict):
+            print(f"{k}:")
+            for row in v:
+                print(f"    {row['cumulative_share']:6.1%}  {row['calls']:6d} calls  {row['function']}")
+        else:
+            print(f"{k:32s} {v}")
     Path(__file__).with_name("results_anisotropic.json").write_text(json.dumps(rep, indent=1))
