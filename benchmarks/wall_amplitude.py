@@ -31,8 +31,9 @@ sys.path.insert(0, str(ROOT))
 
 import granmodel  # noqa: E402
 from granmodel import Problem  # noqa: E402
-from granmodel.boundaries.options import floor_gradients, harmonic_equivalent, self_consistent_amplitude  # noqa: E402
+from granmodel.boundaries.options import harmonic_equivalent  # noqa: E402
 from granmodel.io import atomic_write_json  # noqa: E402
+from granmodel.studies.walls import floor_gradients, self_consistent_amplitude  # noqa: E402
 
 CONFIG = ROOT / "examples" / "fig5_1.yaml"
 KEYS = ("T_sqrt_base", "T_n_base", "T_t_base", "beta", "nu_max", "mass_flow_t", "u_t")

@@ -46,7 +46,7 @@ class BoundaryParameters(BaseModel):
         "(frequency and amplitudes), and density_gradient, temperature_gradient"))
     density_gradient: float | None = Field(None, allow_inf_nan=False, ge=-100.0, le=100.0, description=(
         "κ = ∂ln(νχ)/∂z at the floor, in 1/σ, for amplitude 'leading' (from a solution: "
-        "granmodel.boundaries.options.floor_gradients; self-consistent: ...options.self_consistent_amplitude)"))
+        "granmodel.studies.walls.floor_gradients; self-consistent: ...walls.self_consistent_amplitude)"))
     temperature_gradient: float | None = Field(None, allow_inf_nan=False, ge=-100.0, le=100.0, description=(
         "λ = ∂ln T/∂z at the floor, in 1/σ, for amplitude 'leading' (as density_gradient)"))
 
@@ -63,7 +63,7 @@ class BoundaryParameters(BaseModel):
             if missing:
                 raise ValueError(f"boundary.amplitude 'leading' needs boundary.{' and boundary.'.join(missing)} "
                                  "(∂ln(νχ)/∂z and ∂ln T/∂z at the floor, 1/σ; from a solution with "
-                                 "granmodel.boundaries.options.floor_gradients, docs/walls.md §3)")
+                                 "granmodel.studies.walls.floor_gradients, docs/walls.md §3)")
         else:
             given = [n for n in ("density_gradient", "temperature_gradient") if getattr(self, n) is not None]
             if given:

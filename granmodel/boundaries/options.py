@@ -95,42 +95,6 @@ def wall_spec(structure: dict, P: dict) -> WallSpec | None:
     return WallSpec("harmonic", (orbit[0:3], orbit[3:6]), structure["phase_points"], structure["orbit_rank"])
 
 
-# --- the floor gradients κ, λ from a solution, and their self-consistent values ------------------------------
-
-def floor_gradients(solution, h: float = 1e-3) -> tuple[float, float]:
-    """(κ, λ) = (∂ln(νχ)/∂z, ∂ln T/∂z) at the floor (1/σ) of a solved bed: νχ = G(ν) from the solution's local
-    state at z = 0, h, 2h (second-order one-sided difference), ∂T/∂z from its ∇T at z = 0."""
-    s0, s1, s2 = (solution.local_state(z) for z in (0.0, h, 2.0 * h))
-    lnG = [np.log(s["G"]) for s in (s0, s1, s2)]
-    kappa = (-3.0 * lnG[0] + 4.0 * lnG[1] - lnG[2]) / (2.0 * h)
-    return float(kappa), float(s0["gradT"][2] / s0["T"])
-
-
-def self_consistent_amplitude(problem, tol: float = 1e-6, max_iterations: int = 20, solve=None):
-    """Solve ``problem`` (boundary.amplitude 'leading') with the floor gradients κ, λ equal to those of its own
-    solution: fixed-point iteration κ_{i+1}, λ_{i+1} = floor_gradients(solve(problem with κ_i, λ_i)), started
-    from the given values, until both change by less than ``tol``.
-
-    Returns (solution, (κ, λ), iterations).  RuntimeError if a solve fails or the iteration does not settle;
-    never returns an unsettled state as settled.  (In-BVP self-consistency would need the models to pass ν(0),
-    ∂ν/∂z and ∂T/∂z through the rate contract, which they do not; docs/walls.md §3.)"""
-    if solve is None:
-        from granmodel import solve
-    grads = (problem.boundary.density_gradient, problem.boundary.temperature_gradient)
-    for i in range(1, max_iterations + 1):
-        p = problem.replace("boundary.density_gradient", grads[0]).replace("boundary.temperature_gradient", grads[1])
-        sol = solve(p)
-        if not sol.converged:
-            raise RuntimeError(f"self-consistent amplitude: the solve at κ = {grads[0]:.6g}, λ = {grads[1]:.6g} did "
-                               f"not converge: {sol.solver.message}")
-        new = floor_gradients(sol)
-        if max(abs(new[0] - grads[0]), abs(new[1] - grads[1])) < tol:
-            return sol, grads, i
-        grads = new
-    raise RuntimeError(f"self-consistent amplitude: κ, λ not settled to {tol:g} after {max_iterations} solves "
-                       f"(last κ = {grads[0]:.6g}, λ = {grads[1]:.6g})")
-
-
 def harmonic_equivalent(problem, frequency: float, diameter_m: float = 1.0e-3):
     """``problem`` with its statistical vibration replaced by the harmonic floor that ``granmodel dem`` drives for
     it at ``frequency`` = ω/2π in (g/σ)^½ (docs/dem.md): A_i = (2β_ii)^½/ω σ, ξ_n = 0, ξ_t = −ξ_nt, ξ_τ = −ξ_nτ,
