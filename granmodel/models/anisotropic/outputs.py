@@ -21,7 +21,9 @@ from granmodel.models.outputs import (
     slip_direction_deg,
 )
 
-_GL = np.polynomial.legendre.leggauss(12)
+GAUSS_POINTS = 12  # Gauss–Legendre points per mesh interval of the heights and the mass flow (one rule: the
+#                    summary evaluates the states at its nodes once for both)
+_GL = np.polynomial.legendre.leggauss(GAUSS_POINTS)
 CHEBYSHEV_POINTS = 16  # points of the Chebyshev fits of ln ν that locate the top and the density peak
 KHAT = ("khat22", "khat33", "k12", "k13", "k23")  # K̂ components in DEVIATORIC_PAIRS order (the state a)
 FLUXES = ("q_tt", "q_tautau", "q_nn", "q_ttau", "q_tn", "q_taun")  # q_ij = Q_3ij in SYMMETRIC_PAIRS order
@@ -270,7 +272,7 @@ class AnisotropicOutputs(Outputs):
     def mass_flow(self, y_nodes=None) -> np.ndarray:
         """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top (``y_nodes``: the
         states at the 12-point Gauss nodes of every interval, if already evaluated)."""
-        nodes, weights = gauss_points(self.compiled.mesh, 12)
+        nodes, weights = gauss_points(self.compiled.mesh, GAUSS_POINTS)
         y = self._interp(nodes)[0] if y_nodes is None else y_nodes
         u = self.model.states.unpack(y)["u"]
         tail = self.model.states.unpack(self._interp(np.array([self.zeta_top]))[0])["u"][0] * np.exp(-self.zeta_top)

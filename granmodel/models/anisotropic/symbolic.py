@@ -17,10 +17,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from granmodel.models.anisotropic.outputs import GAUSS_POINTS
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT, TOP_VOLUME_FRACTION, gauss_points
 from granmodel.models.symbolic import SymbolicCollocation, gauss_sum, newton_linearised
 
-_GL = np.polynomial.legendre.leggauss(12)
+_GL = np.polynomial.legendre.leggauss(GAUSS_POINTS)  # the evaluator's rule (AnisotropicOutputs)
 BASE_KEYS = ("T_sqrt_base", "T_base", "nu_base", "u_t", "u_tau", "slip", "slip_direction_deg", "q_base",
              "T_n_base", "T_t_base", "T_tau_base", "u_t_base", "u_tau_base")
 
@@ -106,7 +107,7 @@ def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
     if "beta" in need:
         out["beta"] = height(-np.log(1.0 - MASS_FRACTION_HEIGHT))
     if need & {"mass_flow_t", "mass_flow_tau"}:
-        nodes, weights = gauss_points(mesh, 12)
+        nodes, weights = gauss_points(mesh, GAUSS_POINTS)
         flow = 0.0
         for z, w in zip(nodes, weights):
             flow = flow + w * np.exp(-z) * sc.at(float(z))[0][S["u"]]

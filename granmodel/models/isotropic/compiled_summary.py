@@ -5,7 +5,7 @@ through a few dozen small numpy calls (about 2.5 ms a solution, twice per point 
 estimate).  Here the same quantities at the same points with the same rules:
 
 * the states and λ at every fixed point the summary needs — the floor, the evaluator's scan of dν/dx
-  (8 points per mesh interval, :meth:`IsotropicOutputs.scan_points`) and the 16-point Gauss nodes of the
+  (8 points per mesh interval, :func:`scan_points`) and the Gauss nodes (:data:`HEIGHT_RULE`) of the
   height integral on every interval and on [x_i, 0.99] — are one sparse product with X
   (:meth:`CollocationProblem.interpolation_matrices`, built once per mesh);
 * the local quantities there — λ by the evaluator's four Newton steps on p(ν(λ), T) = m_t(1 − x)
@@ -25,11 +25,10 @@ import casadi as ca
 import numpy as np
 
 from granmodel.discretisation.collocation import NumericFunction
-from granmodel.models.isotropic.outputs import MASS_FRACTION_HEIGHT, scan_points
+from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, scan_points
 from granmodel.models.outputs import slip_direction_deg
 from granmodel.models.symbolic import lagrange_basis
 
-_GL = np.polynomial.legendre.leggauss(16)  # the evaluator's height rule (IsotropicOutputs.height)
 PEAK_NEWTON_STEPS = 10
 PEAK_STEP_TOLERANCE = 1e-13  # relative to the bracket's interval: Newton's last step must be at round-off
 REFINE_STEPS = 4  # as IsotropicModel.refine_logit
@@ -95,7 +94,7 @@ def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
         trial = x - s / ds
         new = ca.if_else(ca.logic_and(trial >= low, trial <= high), trial, 0.5 * (low + high))
         last, x = new - x, new
-    g, wgl = _GL
+    g, wgl = HEIGHT_RULE
     nodes = [a + 0.5 * (x - a) * (gk + 1.0) for gk in g]
     partial = 0.5 * (x - a) * sum(wk * (local(ck)[FIELD["h"]] - h_top) / (1.0 - ck) for wk, ck in zip(wgl, nodes))
     z = z_a + partial - h_top * ca.log(1.0 - x)
@@ -109,9 +108,9 @@ class IsotropicCompiledSummary:
         self.model, self.compiled, self._peak = model, compiled, peak
         mesh = np.asarray(compiled.mesh, float)
         self.mesh = mesh
-        g, wgl = _GL
+        g, wgl = HEIGHT_RULE
         self.scan = scan_points(mesh, 8)
-        gauss = (0.5 * np.diff(mesh)[:, None] * (g[None, :] + 1.0) + mesh[:-1, None])  # (N, 16)
+        gauss = (0.5 * np.diff(mesh)[:, None] * (g[None, :] + 1.0) + mesh[:-1, None])  # (N, points)
         j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
         self._beta_interval = j
         partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]

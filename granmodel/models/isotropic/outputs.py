@@ -19,9 +19,11 @@ SUMMARY = COMMON_SUMMARY + (
     Output("mass_flow_t", "mass flow along t, ∫ν u_t dz = m_t u_t", MASS_FLOW, r"$\int\nu u_t\,dz$"),
     Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz = m_t u_τ", MASS_FLOW, r"$\int\nu u_\tau\,dz$"),
 )
-__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "MASS_FRACTION_HEIGHT", "SUMMARY", "IsotropicOutputs", "scan_points"]
+__all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "HEIGHT_RULE", "MASS_FRACTION_HEIGHT", "SUMMARY", "IsotropicOutputs",
+           "scan_points"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
-_GL = np.polynomial.legendre.leggauss(16)
+HEIGHT_RULE_POINTS = 8  # Gauss–Legendre points per mesh interval of the height integral z(x) (16 agree to 1e-15)
+HEIGHT_RULE = np.polynomial.legendre.leggauss(HEIGHT_RULE_POINTS)  # (nodes, weights) on [−1, 1]
 
 
 def scan_points(mesh: np.ndarray, per_interval: int) -> np.ndarray:
@@ -105,7 +107,7 @@ class IsotropicOutputs(Outputs):
         """z(x) = ∫_0^x h/(1−x') dx', with the log singularity at x = 1 subtracted analytically."""
         x = np.atleast_1d(np.asarray(x, float))
         h_top = float(self._h(np.array([1.0]))[0])
-        g, wgl = _GL
+        g, wgl = HEIGHT_RULE
 
         def smooth_integral(a, b):
             nodes = 0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]

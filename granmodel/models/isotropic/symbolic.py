@@ -6,7 +6,7 @@ written symbolically so that they can be differentiated exactly (docs/design.md)
 * floor and top values from the collocation polynomials at x = 0 and x = 1; ν(0) from λ solving
   p(ν, T) = m_t(1 − x) by the evaluator's four Newton steps from the interpolated λ;
 * u from the base slip conditions (5.11)–(5.12) (``model.base_function``), the mass flows m_t u;
-* β = z(0.99) (:data:`MASS_FRACTION_HEIGHT`) by the evaluator's 16-point Gauss rule per mesh interval,
+* β = z(0.99) (:data:`MASS_FRACTION_HEIGHT`) by the evaluator's Gauss rule per mesh interval (``HEIGHT_RULE``),
   with the log singularity at x = 1 subtracted;
 * the density peak x* (a root of dν/dx, found by a search) linearised by one Newton step
   (:func:`granmodel.models.symbolic.newton_linearised`): ν_max = ν(x*) and β_d = z(x*) then have the
@@ -17,10 +17,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from granmodel.models.isotropic.outputs import HEIGHT_RULE
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
 from granmodel.models.symbolic import SymbolicCollocation, gauss_sum, newton_linearised
 
-_GL = np.polynomial.legendre.leggauss(16)
 REFINE_STEPS = 4  # as IsotropicModel.refine_logit in the evaluator
 
 
@@ -59,7 +59,7 @@ def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
 
     w_top = ca.exp(sc.at(1.0)[0][ln_w])
     h_top = w_top * w_top
-    g, wgl = _GL
+    g, wgl = HEIGHT_RULE
     mesh = sc.mesh
 
     def smooth(a, b, bv=None):
