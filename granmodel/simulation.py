@@ -143,13 +143,14 @@ class Simulation:
                 return deeper
         return sol
 
+    def _on_this_mesh(self, d: Discrete) -> bool:
+        return len(d.unknowns) == self.compiled.n_unknowns and np.array_equal(d.mesh, self.compiled.mesh)
+
     def _same_mesh(self, d: Discrete | None):
         """The unknowns of ``d`` if it is of this model, on this mesh, with this build structure, else None."""
         if d is None or d.model != self.model_cls.name or d.structure != dict(self.model.structure):
             return None
-        if len(d.unknowns) == self.compiled.n_unknowns and np.array_equal(d.mesh, self.compiled.mesh):
-            return d.unknowns
-        return None
+        return d.unknowns if self._on_this_mesh(d) else None
 
     def _warm_unknowns(self, warm_start: Solution | None):
         """A previous solution of the same model: its unknowns as they are on the same mesh, else the
@@ -157,7 +158,7 @@ class Simulation:
         d = None if warm_start is None else warm_start.discrete
         if d is None or d.model != self.model_cls.name:
             return None
-        if len(d.unknowns) == self.compiled.n_unknowns and np.array_equal(d.mesh, self.compiled.mesh):
+        if self._on_this_mesh(d):
             return d.unknowns
         return self.model.warm_state(self, warm_start)
 
