@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -188,6 +189,18 @@ class CollocationProblem:
     def _stride(self) -> int:
         return self.n_states + self.degree * (self.n_states + self.n_algebraic)
 
+    @cached_property
+    def positions(self) -> dict:
+        """The index in X of every entry of :meth:`unpack`'s blocks (int arrays of the blocks' shapes)."""
+        return {k: np.rint(v).astype(int) for k, v in self.unpack(np.arange(self.n_unknowns, dtype=float)).items()}
+
+    @cached_property
+    def interval_positions(self) -> tuple:
+        """(states (N, d+1, ns), algebraics (N, d, na)): the index in X of each interval's polynomial values —
+        the states at its start node and its Legendre points, the algebraics at its Legendre points."""
+        pos = self.positions
+        return np.concatenate([pos["nodes"][:-1, None, :], pos["states"]], axis=1), pos["algebraic"]
+
     def unpack(self, X: np.ndarray) -> dict:
         """Node states (N+1, ns), collocation states (N, d, ns) and algebraics (N, d, na)."""
         ns, na, d, N, nb = self.n_states, self.n_algebraic, self.degree, self.n_intervals, self.n_end_algebraic
@@ -257,8 +270,7 @@ class CollocationProblem:
         the algebraics (len(x)·n_algebraic,).  For outputs evaluated at fixed points of a mesh, built once."""
         import scipy.sparse as sp
 
-        index = {k: np.rint(v).astype(int) for k, v in self.unpack(np.arange(self.n_unknowns, dtype=float)).items()}
-        states = np.concatenate([index["nodes"][:-1, None, :], index["states"]], axis=1)  # (N, d+1, ns)
+        states, algebraic = self.interval_positions
         i, s = self._locate(x)
 
         def matrix(basis, columns):  # basis (P, K), columns (N, K, n) -> (P·n, n_unknowns)
@@ -270,7 +282,7 @@ class CollocationProblem:
             return sp.csr_matrix((vals.ravel(), (rows.ravel(), cols.ravel())), shape=(P * n, self.n_unknowns))
 
         return (matrix(self._lagrange(self.tau, s), states),
-                matrix(self._lagrange(self.tau[1:], s), index["algebraic"]))
+                matrix(self._lagrange(self.tau[1:], s), algebraic))
 
     # --- solves ------------------------------------------------------------------------
     def rootfinder(self, tolerance: float, max_iterations: int):

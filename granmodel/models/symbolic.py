@@ -32,8 +32,7 @@ class SymbolicCollocation:
 
     def __init__(self, compiled, X):
         self.compiled, self.X = compiled, X
-        index = compiled.unpack(np.arange(compiled.n_unknowns, dtype=float))  # positions, exact in float
-        self._index = {k: np.rint(v).astype(int) for k, v in index.items()}
+        self._index = compiled.positions
         self.mesh, self.tau = np.asarray(compiled.mesh, float), np.asarray(compiled.tau, float)
 
     def _pick(self, idx) -> ca.SX:
@@ -61,8 +60,9 @@ class SymbolicCollocation:
         s = (c - a) / (b - a)
         if c_value is None:
             s = float(np.clip(s, 0.0, 1.0))
-        ys = [self._pick(self._index["nodes"][i])] + [self._pick(row) for row in self._index["states"][i]]
-        al = [self._pick(row) for row in self._index["algebraic"][i]]
+        states, algebraic = self.compiled.interval_positions
+        ys = [self._pick(row) for row in states[i]]
+        al = [self._pick(row) for row in algebraic[i]]
         y = sum(w * v for w, v in zip(lagrange_basis(self.tau, s), ys))
         alg = sum(w * v for w, v in zip(lagrange_basis(self.tau[1:], s), al))
         return y, alg

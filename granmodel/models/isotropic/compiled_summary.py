@@ -124,9 +124,7 @@ class IsotropicCompiledSummary:
         self._Ltop, _ = compiled.interpolation_matrices(np.array([1.0]))
         self._point = NumericFunction(point.map(len(self.scan)))  # every field on the scan (from the floor x = 0)
         self._height = NumericFunction(height.map(len(self._height_points)))  # h only at the height rule's nodes
-        index = {k: np.rint(v).astype(int) for k, v in compiled.unpack(np.arange(compiled.n_unknowns, dtype=float)).items()}
-        self._interval_states = np.concatenate([index["nodes"][:-1, None, :], index["states"]], axis=1)
-        self._interval_algebraic = index["algebraic"]
+        self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start
 
     def __call__(self, X: np.ndarray, p, fallback) -> dict:
