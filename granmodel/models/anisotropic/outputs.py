@@ -70,8 +70,12 @@ class AnisotropicOutputs(Outputs):
     @cached_property
     def _cumulative_z(self) -> np.ndarray:
         """z at the mesh nodes (the 12-point Gauss rule on every interval)."""
+        return self._node_heights()
+
+    def _node_heights(self, h=None) -> np.ndarray:
+        """z at the mesh nodes; ``h``: dz/dζ at the Gauss nodes of every interval, if already evaluated."""
         mesh = self.compiled.mesh
-        return np.concatenate([[0.0], np.cumsum(self._segment_z(mesh[:-1], mesh[1:]))])
+        return np.concatenate([[0.0], np.cumsum(self._segment_z(mesh[:-1], mesh[1:], h))])
 
     # --- local fields -----------------------------------------------------------------------
     def _local(self, zeta, y, lam):
@@ -285,13 +289,13 @@ class AnisotropicOutputs(Outputs):
         points at once); the same points and rules as :meth:`top_zeta`, :meth:`density_peak`, :meth:`height`."""
         mesh = self.compiled.mesh
         scan = self._dense_zeta(8)
-        gauss = _segment_nodes(mesh[:-1], mesh[1:]).ravel()
+        gauss = gauss_points(mesh, GAUSS_POINTS)[0]  # the heights' and the mass flow's nodes
         y, lam = self.state(np.concatenate([scan, gauss]))
         n = len(scan)
         nu = self.model.packing(lam)[0]
         self.__dict__["_dense"] = (scan, y[:n], lam[:n], nu[:n])  # the cached scan of _dense
         h = self.m_t * np.exp(-gauss) / nu[n:]
-        self.__dict__["_cumulative_z"] = np.concatenate([[0.0], np.cumsum(self._segment_z(mesh[:-1], mesh[1:], h))])
+        self.__dict__["_cumulative_z"] = self._node_heights(h)  # the cached value of _cumulative_z
         top, peaks = self._top_bracket(), self._peak_brackets()
         brackets = ([] if top is None else [top]) + peaks
         if brackets:
