@@ -216,6 +216,13 @@ class IsotropicFreeSurface(Model):
     def outputs(self, compiled, X, p, setup) -> IsotropicOutputs:
         return IsotropicOutputs(self, compiled, X, p, setup)
 
+    def local_function(self) -> ca.Function:
+        """(y, a, x, m_t, e) ↦ w, q, ν, free, h, dν/dx at a point (compiled_summary.point_function), built once
+        per model instance: the one SX form of the local formulas for the compiled and the symbolic summary."""
+        if "point" not in self._functions:
+            self._functions["point"] = point_function(self)
+        return self._functions["point"]
+
     def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
         """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);
         the SX functions built once per model, the interpolation matrices once per mesh.  For this class
@@ -224,12 +231,12 @@ class IsotropicFreeSurface(Model):
         if type(self).compiled_summary is IsotropicFreeSurface.compiled_summary and type(self) is not IsotropicFreeSurface:
             return None
         f = self._functions
-        if "point" not in f:
-            f["point"], f["height"] = point_function(self), point_function(self, ("h",))
+        if "peak" not in f:
+            f["height"] = point_function(self, ("h",))
             f["peak"] = peak_function(self, compiled.degree, compiled.tau)
         cached = f.get("summary")
         if cached is None or cached.compiled is not compiled:
-            cached = IsotropicCompiledSummary(self, compiled, f["point"], f["height"], f["peak"])
+            cached = IsotropicCompiledSummary(self, compiled, self.local_function(), f["height"], f["peak"])
             self._functions["summary"] = cached
         return cached
 

@@ -4,7 +4,8 @@ The same formulas as :class:`granmodel.models.isotropic.outputs.IsotropicOutputs
 written symbolically so that they can be differentiated exactly (docs/design.md):
 
 * floor and top values from the collocation polynomials at x = 0 and x = 1; ν(0) from λ solving
-  p(ν, T) = m_t(1 − x) by the evaluator's four Newton steps from the interpolated λ;
+  p(ν, T) = m_t(1 − x) by the evaluator's four Newton steps from the interpolated λ (the local formulas of
+  :func:`granmodel.models.isotropic.compiled_summary.point_function`, shared with the compiled summary);
 * u from the base slip conditions (5.11)–(5.12) (``model.base_function``), the mass flows m_t u;
 * β = z(0.99) (:data:`MASS_FRACTION_HEIGHT`) by the evaluator's Gauss rule per mesh interval (``HEIGHT_RULE``),
   with the log singularity at x = 1 subtracted;
@@ -17,24 +18,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from granmodel.models.isotropic.compiled_summary import FIELD
 from granmodel.models.isotropic.outputs import HEIGHT_RULE
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
 from granmodel.models.symbolic import SymbolicCollocation, gauss_sum, newton_linearised
-
-REFINE_STEPS = 4  # as IsotropicModel.refine_logit in the evaluator
-
-
-def _refine_function(model) -> ca.Function:
-    """(λ, T, e, x, m_t) ↦ λ after REFINE_STEPS Newton steps on log p(ν(λ), T) = log(m_t(1 − x))."""
-    lam, T, e, x, m_t = (ca.SX.sym(n) for n in ("lam", "T", "e", "x", "m_t"))
-    val = ca.SX.sym("l")
-    nu, free = model.packing(val)
-    g = ca.log(model.closure.pressure(nu, T, e, free)) - ca.log(m_t * (1.0 - x))
-    step = ca.Function("step", [val, T, e, x, m_t], [val - g / ca.jacobian(g, val)])
-    out = lam
-    for _ in range(REFINE_STEPS):
-        out = step(out, T, e, x, m_t)
-    return ca.Function("refine", [lam, T, e, x, m_t], [out])
 
 
 def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
@@ -43,19 +30,16 @@ def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
     P = self.parameters.unpack(p)
     m_t, e = P["m_t"], P["e"]
     sc = SymbolicCollocation(compiled, X)
-    refine = _refine_function(self)
-    ln_w, q_w = self.states.slice("ln_w").start, self.states.slice("q_over_w").start
+    point = self.local_function()  # the local formulas, once: λ refined as the evaluator, ν, h, dν/dx
+    ln_w = self.states.slice("ln_w").start
 
-    def state(x, xv=None):
+    def local(x, xv=None) -> dict:
         y, a = sc.at(x, xv)
-        w = ca.exp(y[ln_w])
-        lam = refine(a[0], w * w, e, x, m_t)
-        nu, free = self.packing(lam)
-        return w, y[q_w] * w, nu, free, lam
+        column = point(y, a, x, m_t, e)
+        return {name: column[row] for name, row in FIELD.items()}
 
     def h(x, xv=None):  # m_t(1 − x)/ν = T(1 + 4G) (the evaluator's _h)
-        w, _, nu, free, _ = state(x, xv)
-        return w * w * (1.0 + 4.0 * self.closure.radial.G(nu, free))
+        return local(x, xv)["h"]
 
     w_top = ca.exp(sc.at(1.0)[0][ln_w])
     h_top = w_top * w_top
@@ -78,8 +62,9 @@ def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
     out = {}
     need = set(names)
     if need & {"T_sqrt_base", "T_base", "nu_base", "q_base", "nu_max", "beta_d"}:
-        wb, qb, nub, _, _ = state(0.0)
-        out.update(T_sqrt_base=wb, T_base=wb * wb, nu_base=nub, q_base=qb)
+        floor = local(0.0)
+        wb = floor["w"]
+        out.update(T_sqrt_base=wb, T_base=wb * wb, nu_base=floor["nu"], q_base=floor["q"])
     out.update(T_sqrt_top=w_top, T_top=w_top * w_top, u_t=u[0], u_tau=u[1],
                slip=ca.sqrt(u[0] ** 2 + u[1] ** 2), slip_direction_deg=ca.atan2(u[1], u[0]) * 180.0 / np.pi,
                mass_flow_t=m_t * u[0], mass_flow_tau=m_t * u[1])
@@ -90,17 +75,8 @@ def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
         if x0 == 0.0:  # ν decreases from the floor: the peak is the floor
             out.update(nu_max=out["nu_base"], beta_d=0.0 * w_top)
         else:
-            def slope(x):  # dν/dx, the evaluator's density_slope, symbolic in x
-                w, q, nu, free, lam = state(x, x0)
-                T = w * w
-                ls = ca.SX.sym("lam")
-                nl, fl = self.packing(ls)
-                dlogp = ca.substitute(ca.jacobian(ca.log(self.closure.pressure(nl, T, e, fl)), ls), ls, lam)
-                dT = -m_t * q / (nu * self.closure.conductivity(nu, T, e, free))
-                return nu * free * (-1.0 / (1.0 - x) - dT / T) / dlogp
-
-            xs = newton_linearised(slope, x0)
-            out.update(nu_max=state(xs, x0)[2], beta_d=height(xs, x0))
+            xs = newton_linearised(lambda x: local(x, x0)["slope"], x0)  # dν/dx, the evaluator's density_slope
+            out.update(nu_max=local(xs, x0)["nu"], beta_d=height(xs, x0))
     missing = [n for n in names if n not in out]
     if missing:
         raise KeyError(f"no symbolic form of {missing} in the {self.name} model")
