@@ -146,22 +146,27 @@ def test_harmonic_tends_to_gaussian_at_small_amplitude():
     assert diffs[0] / diffs[1] == pytest.approx(16.0, rel=0.05)
 
 
+def _assert_rates_jacobian(st, x0, spec_of):
+    """CasADi's Jacobian of the exact M, F, D in x = (slip (3), T, …) against central differences (step 1e-5) at
+    x0; ``spec_of(x)``: the wall, which may depend on the further entries of x."""
+    x = ca.SX.sym("x", len(x0))
+    r = exact_transfer_rates(st.rule, 1.0, x[3], st.beta, x[0:3], E_W, spec=spec_of(x))
+    out = ca.vertcat(r.M, ca.vec(r.F), ca.vec(r.D))
+    f = ca.Function("f", [x], [out, ca.jacobian(out, x)])
+    jac = np.asarray(f(x0)[1])
+    h = 1e-5
+    fd = np.column_stack([(np.asarray(f(x0 + h * e)[0]) - np.asarray(f(x0 - h * e)[0])).ravel() / (2 * h)
+                          for e in np.eye(len(x0))])
+    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-7 * np.abs(jac).max())
+
+
 @pytest.mark.parametrize("motion", ["gaussian", "harmonic"])
 def test_exact_derivatives(motion):
     """CasADi's Jacobian of the exact M, F, D in the slip and T against central differences, and the
     slip Jacobian of :func:`tangential_momentum` against that of M."""
     st = _lattice_setup(nt=30.0)
     spec = WallSpec(motion, harmonic_orbit(st.beta), 16, orbit_rank(st.beta)) if motion == "harmonic" else WallSpec()
-    x = ca.SX.sym("x", 4)  # slip (3), T
-    r = exact_transfer_rates(st.rule, 1.0, x[3], st.beta, x[0:3], E_W, spec=spec)
-    out = ca.vertcat(r.M, ca.vec(r.F), ca.vec(r.D))
-    f = ca.Function("f", [x], [out, ca.jacobian(out, x)])
-    x0 = np.array([-0.8, 0.3, 0.1, 2.2])
-    jac = np.asarray(f(x0)[1])
-    h = 1e-5
-    fd = np.column_stack([(np.asarray(f(x0 + h * e)[0]) - np.asarray(f(x0 - h * e)[0])).ravel() / (2 * h)
-                          for e in np.eye(4)])
-    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-7 * np.abs(jac).max())
+    _assert_rates_jacobian(st, np.array([-0.8, 0.3, 0.1, 2.2]), lambda x: spec)  # slip (3), T
     u = ca.SX.sym("u", 2)
     Mt, J = tangential_momentum(st.rule, 2.2, st.beta, u, E_W, spec)
     g = ca.Function("g", [u], [J, ca.jacobian(Mt, u)])
@@ -365,18 +370,9 @@ def test_amplitude_derivatives():
     """CasADi's Jacobian of the corrected M, F, D in the slip, T and the gradients against central differences,
     and the closed-form slip Jacobian of :func:`tangential_momentum` (with the correction) against CasADi's."""
     st, orbit = _orbit(90.0)
-    x = ca.SX.sym("x", 6)  # slip (3), T, κ, λ
     a, b, c, d = orbit
-    spec = WallSpec("harmonic", (a, b), 6, 2, displacement=(c, d), gradients=(x[4], x[5]))  # 6 phases: fast
-    r = exact_transfer_rates(st.rule, 1.0, x[3], st.beta, x[0:3], E_W, spec=spec)
-    out = ca.vertcat(r.M, ca.vec(r.F), ca.vec(r.D))
-    f = ca.Function("f", [x], [out, ca.jacobian(out, x)])
-    x0 = np.array([-0.8, 0.3, 0.1, 2.2, KAPPA, LAMBDA])
-    jac = np.asarray(f(x0)[1])
-    h = 1e-5
-    fd = np.column_stack([(np.asarray(f(x0 + h * e)[0]) - np.asarray(f(x0 - h * e)[0])).ravel() / (2 * h)
-                          for e in np.eye(6)])
-    np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-7 * np.abs(jac).max())
+    _assert_rates_jacobian(st, np.array([-0.8, 0.3, 0.1, 2.2, KAPPA, LAMBDA]),  # slip (3), T, κ, λ; 6 phases: fast
+                           lambda x: WallSpec("harmonic", (a, b), 6, 2, displacement=(c, d), gradients=(x[4], x[5])))
     u = ca.SX.sym("u", 2)
     Mt, J = tangential_momentum(st.rule, 2.2, st.beta, u, E_W, _leading(orbit, phases=6))
     g = ca.Function("g", [u], [J, ca.jacobian(Mt, u), Mt])
