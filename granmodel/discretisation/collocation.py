@@ -11,6 +11,12 @@ the algebraic unknowns at the Legendre points only (never at the free surface
 x = 1, where ν = 0).  Unknowns and equations are interleaved interval by
 interval, so the Jacobian is block-banded.  Parameters are CasADi symbols: one
 build serves every parameter value of a sweep.
+
+The build differentiates small graphs only: one interval's equations (:func:`interval_function`, shared by
+every interval: the mesh position and length are its inputs) and the two ends' rows (:func:`ends_function`);
+R and the Jacobian's nonzeros are these functions on every interval's unknowns, scattered into the global
+CSC pattern.  CasADi's AD of the whole residual graph gives the same pattern and values
+(tests/test_collocation.py) in 3–5× the build time.
 """
 from __future__ import annotations
 
@@ -92,6 +98,60 @@ def legendre_tableau(degree: int):
     return tau, C, D
 
 
+def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray):
+    """One mesh interval's equations and their Jacobian, (Function, Jacobian sparsity).
+
+    The Function maps (z, x_i, h, p) to (r, the Jacobian's nonzeros dr/dz in CSC order): z = (y_i, (y_ij,
+    a_ij)_{j=1..d}, y_{i+1}) the interval's unknowns, in the order they sit in X, x_i its start, h its
+    length; r = ((C·y)_j − h f(x_ij, y_ij, a_ij, p), g(x_ij, y_ij, a_ij, p))_{j=1..d}, then continuity
+    y_{i+1} − Σ_k D_k y_ik, with x_ij = x_i + h τ_j.  Every interval shares it, so the Jacobian is
+    differentiated once on a graph of one interval rather than on the whole mesh's."""
+    degree = len(tau) - 1
+    ns, na = model.states.size, model.algebraics.size
+    p = ca.SX.sym("p", model.parameters.size)
+    ys = [ca.SX.sym(f"y_{k}", ns) for k in range(degree + 1)]
+    algebraic = [ca.SX.sym(f"a_{k}", na) for k in range(1, degree + 1)]
+    y_next = ca.SX.sym("y_next", ns)
+    start, h = ca.SX.sym("x_i"), ca.SX.sym("h")
+    eqs = []
+    for j in range(1, degree + 1):
+        xj = start + h * tau[j]
+        slope = sum(C[k, j] * ys[k] for k in range(degree + 1))
+        eqs.append(slope - h * model.rhs(xj, ys[j], algebraic[j - 1], p))
+        eqs.append(model.algebraic(xj, ys[j], algebraic[j - 1], p))
+    eqs.append(y_next - sum(D[k] * ys[k] for k in range(degree + 1)))
+    z = ca.vertcat(ys[0], *[v for j in range(degree) for v in (ys[j + 1], algebraic[j])], y_next)
+    r = ca.vertcat(*eqs)
+    J = ca.jacobian(r, z)
+    return ca.Function("interval", [z, start, h, p], [r, ca.vertcat(*J.nonzeros())]), J.sparsity()
+
+
+def ends_function(model, x_base: float, x_top: float):
+    """The rows at the two ends, (Function, Jacobian sparsity, base block sizes, top block sizes).
+
+    The Function maps (z, p) to (r, the Jacobian's nonzeros dr/dz in CSC order): z = (y(x_0), a_base,
+    y(x_N), a_top) — the end algebraics (empty for a model without them) — and r = (g at the base, the
+    model's named base blocks, g at the top, its named top blocks), in the order the blocks are returned by
+    ``boundary_residual``."""
+    ns, nb = model.states.size, model.end_algebraics.size
+    p = ca.SX.sym("p", model.parameters.size)
+    y_first, y_last = ca.SX.sym("y_base", ns), ca.SX.sym("y_top", ns)
+    a_base, a_top = (ca.SX.sym("a_base", nb), ca.SX.sym("a_top", nb)) if nb else (None, None)
+    base, top = model.boundary_residual(y_first, y_last, p, a_base, a_top)
+    parts, unknowns = [], [y_first, y_last]
+    if nb:
+        parts.append(model.algebraic(x_base, y_first, a_base, p))
+        unknowns = [y_first, a_base, y_last, a_top]
+    parts += list(base.values())
+    if nb:
+        parts.append(model.algebraic(x_top, y_last, a_top, p))
+    parts += list(top.values())
+    z, r = ca.vertcat(*unknowns), ca.vertcat(*parts)
+    J = ca.jacobian(r, z)
+    sizes = [{name: int(block.shape[0]) for name, block in blocks.items()} for blocks in (base, top)]
+    return ca.Function("ends", [z, p], [r, ca.vertcat(*J.nonzeros())]), J.sparsity(), *sizes
+
+
 class CollocationProblem:
     """The discretised BVP R(X; p) = 0 with its exact sparse Jacobian."""
 
@@ -105,65 +165,56 @@ class CollocationProblem:
         self.n_end_algebraic = nb = model.end_algebraics.size
         self.fast_method = model.fast_method
         self.tau, C, D = legendre_tableau(degree)
-        ns, na = self.n_states, self.n_algebraic
-        p = ca.SX.sym("p", model.parameters.size)
-        blocks, eqs = [], []
-        y_start = ca.SX.sym("y0", ns)
-        blocks.append(y_start)
-        y_first = y_start
-        a_base = a_top = None
-        if nb:
-            a_base = ca.SX.sym("a_base", nb)
-            blocks.append(a_base)
-            eqs.append(model.algebraic(self.mesh[0], y_first, a_base, p))
-        base_at = len(eqs)
-        eqs.append(None)  # base conditions go first; filled once y(1) exists
-        for i in range(n_intervals):
-            h = self.mesh[i + 1] - self.mesh[i]
-            ys, ass = [y_start], []
-            for j in range(1, degree + 1):
-                yj = ca.SX.sym(f"y_{i}_{j}", ns)
-                aj = ca.SX.sym(f"a_{i}_{j}", na)
-                blocks += [yj, aj]
-                ys.append(yj)
-                ass.append(aj)
-            for j in range(1, degree + 1):
-                xj = self.mesh[i] + h * self.tau[j]
-                slope = sum(C[k, j] * ys[k] for k in range(degree + 1))
-                eqs.append(slope - h * model.rhs(xj, ys[j], ass[j - 1], p))
-                eqs.append(model.algebraic(xj, ys[j], ass[j - 1], p))
-            y_end = sum(D[k] * ys[k] for k in range(degree + 1))
-            y_start = ca.SX.sym(f"y{i + 1}", ns)
-            blocks.append(y_start)
-            eqs.append(y_start - y_end)
-        if nb:
-            a_top = ca.SX.sym("a_top", nb)
-            blocks.append(a_top)
-            eqs.append(model.algebraic(self.mesh[-1], y_start, a_top, p))
-        base, top = model.boundary_residual(y_first, y_start, p, a_base, a_top)
-        eqs[base_at] = ca.vertcat(*base.values())
-        eqs.append(ca.vertcat(*top.values()))
-        rows, start = {}, sum(e.shape[0] for e in eqs[:base_at])
-        for name, block in base.items():
-            rows[name] = slice(start, start + block.shape[0])
-            start += block.shape[0]
-        start = sum(e.shape[0] for e in eqs[:-1])
-        for name, block in top.items():
-            rows[name] = slice(start, start + block.shape[0])
-            start += block.shape[0]
+        ns, na, N = self.n_states, self.n_algebraic, n_intervals
+        interval, interval_sparsity = interval_function(model, self.tau, C, D)
+        ends, ends_sparsity, base, top = ends_function(model, self.mesh[0], self.mesh[-1])
+        self.n_unknowns = n = N * self._stride + ns + 2 * nb
+        pos = self.positions
+        # each interval's unknowns z = (y_i, (y_ij, a_ij)_j, y_{i+1}) and rows (its d(ns + na) + ns equations)
+        inner = np.concatenate([pos["states"], pos["algebraic"]], axis=2).reshape(N, -1)
+        interval_columns = np.hstack([pos["nodes"][:-1], inner, pos["nodes"][1:]])
+        end_columns = np.concatenate([pos["nodes"][0], pos["end_algebraic"][0], pos["nodes"][-1],
+                                      pos["end_algebraic"][1]])
+        n_base = nb + sum(s for s in base.values())
+        rows_per_interval = degree * (ns + na) + ns
+        interval_rows = n_base + rows_per_interval * np.arange(N)[:, None] + np.arange(rows_per_interval)[None, :]
+        end_rows = np.concatenate([np.arange(n_base), n_base + N * rows_per_interval
+                                   + np.arange(ends.size1_out(0) - n_base)])
+        if end_rows[-1] + 1 != n:
+            raise RuntimeError(f"{end_rows[-1] + 1} equations for {n} unknowns")
+        rows = {}
+        for blocks, start in ((base, nb), (top, n_base + N * rows_per_interval + nb)):
+            for name, size in blocks.items():
+                rows[name] = slice(start, start + size)
+                start += size
         self.residual_rows = rows  # name of a boundary block -> its rows of R
-        X = ca.vertcat(*blocks)
-        R = ca.vertcat(*eqs)
-        self.n_unknowns = X.shape[0]
-        if R.shape[0] != self.n_unknowns:
-            raise RuntimeError(f"{R.shape[0]} equations for {self.n_unknowns} unknowns")
+        # R and the Jacobian's nonzeros: the interval function on every interval, the ends function once
+        X, p = ca.SX.sym("X", n), ca.SX.sym("p", model.parameters.size)
+        r_ends, j_ends = ends(X[end_columns.tolist()], p)
+        r_parts, j_parts = [], []
+        for i in range(N):
+            r_i, j_i = interval(X[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i], p)
+            r_parts.append(r_i)
+            j_parts.append(j_i)
+        R = ca.vertcat(r_ends[:n_base], *r_parts, r_ends[n_base:])
+        # the Jacobian's pattern from the blocks' (row, column) triplets; its nonzeros in CSC order
+        trip_rows = [end_rows[np.array(ends_sparsity.row(), dtype=int)]]
+        trip_cols = [end_columns[np.array(ends_sparsity.get_col(), dtype=int)]]
+        r_loc, c_loc = np.array(interval_sparsity.row()), np.array(interval_sparsity.get_col())
+        trip_rows.append(interval_rows[:, r_loc].ravel())
+        trip_cols.append(interval_columns[:, c_loc].ravel())
+        trip_rows, trip_cols = np.concatenate(trip_rows), np.concatenate(trip_cols)
+        order = np.lexsort((trip_rows, trip_cols))  # CSC: by column, then by row
+        row, col = trip_rows[order], trip_cols[order]
+        if np.any((np.diff(col) == 0) & (np.diff(row) == 0)):
+            raise RuntimeError("overlapping Jacobian blocks")  # every row belongs to one block
+        colind = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
+        values = ca.vertcat(j_ends, *j_parts)[order.tolist()]
         self.residual = ca.Function("residual", [X, p], [R])
         self._residual_values = NumericFunction(self.residual)
-        J = ca.jacobian(R, X)
-        self._jacobian_values = NumericFunction(ca.Function("jacobian_values", [X, p], [R, ca.vertcat(*J.nonzeros())]))
-        sparsity = J.sparsity()
-        self._csc_structure = (np.array(sparsity.row()), np.array(sparsity.colind()), J.shape)
-        self.jacobian_nnz = J.nnz()
+        self._jacobian_values = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
+        self._csc_structure = (row, colind, (n, n))
+        self.jacobian_nnz = len(row)
         self._X, self._R, self._p = X, R, p
         self._rootfinders = {}
         self.build_time = time.perf_counter() - t0

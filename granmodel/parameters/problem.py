@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import annotated_types as at
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, ValidationError, field_validator, model_validator
 
@@ -238,6 +239,21 @@ class Problem(InputModel):
                     node = node[key]
             node[keys[-1]] = value
         return Problem.model_validate(data)
+
+    def closed_limits(self, path: str) -> tuple:
+        """(lower, upper): the closed limits (``ge``, ``le``) of the numeric field at dotted ``path``, None
+        where the field has none (an open limit, ``gt``/``lt``, is not a value the field may take, so it is
+        None here too).  An unknown path raises :class:`UnknownFieldError`."""
+        node, keys = self, path.strip().split(".")
+        for key in keys[:-1]:
+            node = getattr(node, key, None)
+        fields = type(node).model_fields if isinstance(node, BaseModel) else {}
+        if keys[-1] not in fields:
+            raise UnknownFieldError(self._unknown_path(path.strip(), self.model_dump(by_alias=True)))
+        metadata = fields[keys[-1]].metadata
+        lower = next((m.ge for m in metadata if isinstance(m, at.Ge)), None)
+        upper = next((m.le for m in metadata if isinstance(m, at.Le)), None)
+        return lower, upper
 
     @staticmethod
     def _unknown_path(path: str, data: dict) -> str:

@@ -139,6 +139,22 @@ def optimise(problem, objective: str, vary: dict, constraints: dict | None = Non
     return result
 
 
+def _inside_limits(problem, paths, values, spans, relative: float = 1e-9) -> np.ndarray:
+    """The NLP's design values with those within ``relative`` of their design span outside a field's closed
+    limit set to that limit.  IPOPT relaxes bounds (its bound_relax_factor) and a design range may extend past
+    a field's limit where the map is smooth through it (φ < 0, docs/design.md): an optimum on the limit then
+    ends a round-off away on either side, and the configuration refuses the far side."""
+    values = np.array(values, float)
+    for k, path in enumerate(paths):
+        lower, upper = problem.closed_limits(path)
+        tol = relative * spans[k]
+        if lower is not None and lower - tol <= values[k] < lower:
+            values[k] = lower
+        if upper is not None and upper < values[k] <= upper + tol:
+            values[k] = upper
+    return values
+
+
 def _setup_of(pmap, values):
     from granmodel.models.base import ProblemSetup
 
@@ -196,6 +212,7 @@ def _solve_nlp(start, objective, names, vary, constraints, maximise, max_iterati
     sol = solver(x0=w0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     w = np.asarray(sol["x"]).ravel()
+    w[:k] = _inside_limits(start.problem, paths, np.clip(w[:k], lbx[:k], ubx[:k]), ubx[:k] - lbx[:k])
     vals = dict(zip(paths, w[:k].tolist()))
     Xs = w[k:]
     p_opt = np.asarray(ca.Function("p", [v], [p])(w[:k])).ravel()

@@ -1,0 +1,99 @@
+"""The collocation build: R and its Jacobian assembled interval by interval (granmodel.discretisation.collocation).
+
+The Jacobian is differentiated on one interval's graph and on the two ends' and scattered into the global
+pattern; these tests hold it to CasADi's AD of the whole residual graph (same pattern, same values), to
+central differences of R, and the named boundary rows to the model's own boundary expressions."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from granmodel import Problem, Simulation
+from granmodel.discretisation.collocation import CollocationProblem
+
+BASE = {
+    "particles": {"restitution": 0.9}, "bed": {"mass_holdup": 5},
+    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
+    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
+    "solver": {"mesh_intervals": 8},
+}
+CLOSURES = ["isotropic", "anisotropic"]
+
+
+@pytest.fixture(scope="module", params=CLOSURES)
+def solved(request):
+    sol = Simulation(Problem.model_validate({**BASE, "closure": request.param})).solve()
+    assert sol.converged
+    sim = Simulation(sol.problem)  # on the mesh it ended on (it may have been refined)
+    X = np.asarray(sol.discrete.unknowns, float)
+    rng = np.random.default_rng(7)
+    return sim, X, X + 1e-3 * rng.standard_normal(X.size) * (1.0 + np.abs(X)), np.asarray(sim.p, float).ravel()
+
+
+def test_the_assembled_jacobian_is_the_whole_graphs_ad(solved):
+    """Pattern identical and values equal to round-off to ca.jacobian of the whole residual graph, at the
+    solution and off it."""
+    sim, X, Y, p = solved
+    c = sim.compiled
+    Xs, ps = ca.SX.sym("X", c.n_unknowns), ca.SX.sym("p", len(p))
+    J_ad = ca.jacobian(c.residual(Xs, ps), Xs)
+    pattern = J_ad.sparsity()
+    reference = ca.Function("J", [Xs, ps], [J_ad])
+    for point in (X, Y):
+        r, J = c.residual_and_jacobian(point, p)
+        assert J.shape == (c.n_unknowns, c.n_unknowns) and J.nnz == c.jacobian_nnz == pattern.nnz()
+        np.testing.assert_array_equal(J.indptr, pattern.colind())
+        np.testing.assert_array_equal(J.indices, pattern.row())
+        ref = reference(point, p).sparse()
+        assert abs(J - ref).max() <= 1e-12 * max(1.0, abs(ref).max())
+        np.testing.assert_array_equal(r, c.residual_values(point, p))
+
+
+def test_the_jacobian_matches_central_differences_of_the_residual(solved):
+    """Column by column against (R(X + h e_k) − R(X − h e_k)) / 2h on every column of the base, an interior
+    interval and the top (independent of CasADi's AD), at the solution (off it, the anisotropic residual's
+    entries near the top reach 5e5 and a difference quotient there is round-off, not a check)."""
+    sim, Y, _, p = solved
+    c = sim.compiled
+    _, J = c.residual_and_jacobian(Y, p)
+    J = J.toarray()
+    stride = c.n_unknowns // c.n_intervals
+    columns = list(range(0, stride)) + list(range(c.n_unknowns // 2, c.n_unknowns // 2 + stride)) \
+        + list(range(c.n_unknowns - stride, c.n_unknowns))
+    for k in columns:
+        h = 1e-6 * (1.0 + abs(Y[k]))
+        up, down = Y.copy(), Y.copy()
+        up[k] += h
+        down[k] -= h
+        fd = (c.residual_values(up, p) - c.residual_values(down, p)) / (2 * h)
+        scale = max(1.0, np.max(np.abs(J[:, k])))
+        assert np.max(np.abs(fd - J[:, k])) <= 1e-6 * scale, k
+
+
+def test_named_boundary_rows_are_the_models_boundary_blocks(solved):
+    """R's rows named in residual_rows equal the model's boundary_residual evaluated at the end nodes."""
+    sim, _, Y, p = solved
+    c, model = sim.compiled, sim.model
+    u = c.unpack(Y)
+    ns, nb = c.n_states, c.n_end_algebraic
+    y0, y1, ps = ca.SX.sym("y0", ns), ca.SX.sym("y1", ns), ca.SX.sym("p", len(p))
+    a0, a1 = (ca.SX.sym("a0", nb), ca.SX.sym("a1", nb)) if nb else (None, None)
+    base, top = model.boundary_residual(y0, y1, ps, a0, a1)
+    inputs = [y0, y1, ps] + ([a0, a1] if nb else [])
+    blocks = {**base, **top}
+    f = ca.Function("ends", inputs, list(blocks.values()))
+    args = [u["nodes"][0], u["nodes"][-1], p] + ([u["end_algebraic"][0], u["end_algebraic"][1]] if nb else [])
+    values = dict(zip(blocks, (np.asarray(v).ravel() for v in f(*args))))
+    r = c.residual_values(Y, p)
+    assert set(c.residual_rows) == set(blocks)
+    for name, rows in c.residual_rows.items():
+        np.testing.assert_allclose(r[rows], values[name], rtol=1e-13, atol=1e-13)
+    covered = np.concatenate([np.arange(c.n_unknowns)[rows] for rows in c.residual_rows.values()])
+    assert len(np.unique(covered)) == len(covered)  # no row named twice
+
+
+def test_a_mesh_that_is_not_increasing_is_refused():
+    sim = Simulation(Problem.model_validate({**BASE, "closure": "isotropic"}))
+    with pytest.raises(ValueError, match="increasing"):
+        CollocationProblem(sim.model, 3, 5, [0.0, 0.5, 0.4, 1.0])
