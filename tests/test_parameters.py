@@ -180,3 +180,12 @@ def test_replace_validates_like_a_full_validation(example, path, value):
             outcomes.append(("invalid", [e["loc"] for e in exc.errors()]) if isinstance(exc, ValidationError)
                             else ("unknown field",))
     assert outcomes[0] == outcomes[1]
+
+
+def test_closed_limits_of_a_field_by_path():
+    """ge/le of the field at a dotted path (through the vibration's kind); open limits and none are None."""
+    problem = Problem.model_validate(FIG51)
+    assert problem.closed_limits("vibration.phi_deg") == (0.0, 90.0)
+    assert problem.closed_limits("particles.restitution") == (None, 1.0)  # 0 < e <= 1: the lower limit is open
+    with pytest.raises(KeyError, match="phi_deg"):
+        problem.closed_limits("vibration.phi_dg")
