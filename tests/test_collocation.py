@@ -97,3 +97,23 @@ def test_a_mesh_that_is_not_increasing_is_refused():
     sim = Simulation(Problem.model_validate({**BASE, "closure": "isotropic"}))
     with pytest.raises(ValueError, match="increasing"):
         CollocationProblem(sim.model, 3, 5, [0.0, 0.5, 0.4, 1.0])
+
+
+def test_the_chord_factors_use_the_ordering_of_least_fill(solved):
+    """NewtonSolver.factor tries every ordering once per discretisation, keeps the one with the fewest L + U
+    nonzeros, and its factors solve the Jacobian's systems."""
+    import scipy.sparse.linalg as spla
+
+    from granmodel import NewtonSolver
+    from granmodel.solvers.newton import ORDERINGS
+
+    sim, X, _, p = solved
+    _, J = sim.compiled.residual_and_jacobian(X, p)
+    fills = {name: (lambda lu: lu.L.nnz + lu.U.nnz)(spla.splu(J, permc_spec=name)) for name in ORDERINGS}
+    solver = NewtonSolver(1e-10, 20)
+    lu = solver.factor(sim.compiled, J)
+    assert lu.L.nnz + lu.U.nnz == min(fills.values())
+    again = solver.factor(sim.compiled, J)  # the kept ordering: the same factors
+    assert again.L.nnz + again.U.nnz == min(fills.values())
+    b = np.linspace(1.0, 2.0, J.shape[0])
+    assert np.max(np.abs(J @ lu.solve(b) - b)) <= 1e-9 * np.max(np.abs(b)) * max(1.0, abs(J).max())

@@ -27,6 +27,9 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+CACHED_POINT_SETS = (64, 16)  # interpolant: point sets of at least 64 points go through cached sparse
+#                               interpolation matrices (16 sets per build kept); smaller ones are evaluated directly
+
 
 class NumericFunction:
     """A CasADi Function evaluated numpy in, numpy out through CasADi's buffer API: no DM conversion of
@@ -217,7 +220,18 @@ class CollocationProblem:
         self.jacobian_nnz = len(row)
         self._X, self._R, self._p = X, R, p
         self._rootfinders = {}
+        self._matrices, self._matrices_lock = {}, threading.Lock()
         self.build_time = time.perf_counter() - t0
+
+    def __getstate__(self) -> dict:  # copies and pickles: without the lock and the interpolation cache
+        state = dict(self.__dict__)
+        state.pop("_matrices_lock", None)
+        state["_matrices"] = {}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._matrices_lock = threading.Lock()
 
     def boundary_residuals(self, r: np.ndarray) -> dict:
         """max |R| over the rows of each named boundary block."""
@@ -306,14 +320,31 @@ class CollocationProblem:
         u = self.unpack(X)
         states = np.concatenate([u["nodes"][:-1, None, :], u["states"]], axis=1)  # (N, d+1, ns)
         algebraic = u["algebraic"]
+        flat = np.asarray(X, float).ravel()
 
         def evaluate(x):
+            x = np.asarray(x, float)
+            if x.ndim == 1 and x.size >= CACHED_POINT_SETS[0]:  # a scan or a quadrature rule: the same points
+                Ly, La = self._matrices_at(x)                    # on every solution of this mesh
+                return (Ly @ flat).reshape(-1, self.n_states), (La @ flat).reshape(-1, self.n_algebraic)
             i, s = self._locate(x)
             ys = np.einsum("pk,pkn->pn", self._lagrange(self.tau, s), states[i])
             ya = np.einsum("pk,pkn->pn", self._lagrange(self.tau[1:], s), algebraic[i])
             return ys, ya
 
         return evaluate
+
+    def _matrices_at(self, x: np.ndarray) -> tuple:
+        """:meth:`interpolation_matrices` at ``x``, kept for the last CACHED_POINT_SETS[1] point sets."""
+        key = x.tobytes()
+        with self._matrices_lock:
+            found = self._matrices.pop(key, None)
+            if found is None:
+                found = self.interpolation_matrices(x)
+            self._matrices[key] = found  # most recent last
+            while len(self._matrices) > CACHED_POINT_SETS[1]:
+                self._matrices.pop(next(iter(self._matrices)))
+        return found
 
     def interpolation_matrices(self, x):
         """The collocation polynomials of :meth:`interpolant` at the points ``x`` as linear maps of X:

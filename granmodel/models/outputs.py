@@ -7,6 +7,7 @@ pipeline needs (warm-start fields, re-packing onto another mesh for the error es
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -47,9 +48,16 @@ COMMON_PROFILES = (
 )
 
 
+@lru_cache(maxsize=None)
+def _leggauss(order: int) -> tuple:
+    nodes, weights = np.polynomial.legendre.leggauss(order)  # on [−1, 1]; an eigenproblem: once per order
+    nodes.flags.writeable = weights.flags.writeable = False  # shared by every caller
+    return nodes, weights
+
+
 def gauss_points(mesh: np.ndarray, order: int):
     """Gauss–Legendre nodes and weights of ``order`` points on every mesh interval (ravelled)."""
-    g, wgl = np.polynomial.legendre.leggauss(order)
+    g, wgl = _leggauss(order)
     a, b = mesh[:-1], mesh[1:]
     nodes = (0.5 * (b - a)[:, None] * (g[None, :] + 1.0) + a[:, None]).ravel()
     weights = (0.5 * (b - a)[:, None] * wgl[None, :]).ravel()

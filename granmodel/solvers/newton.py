@@ -2,8 +2,9 @@
 
 ``solve_newton`` first tries a fast full-step method for warm starts — CasADi's compiled
 'fast_newton' (sparse QR), or, for problems whose ``fast_method`` is "chord", a chord
-Newton that factors the block-banded Jacobian once with SuperLU in its natural
-(banded) order and reuses the factors while the residual contracts — and if that does
+Newton that factors the block-banded Jacobian once with SuperLU and reuses the factors while the
+residual contracts (the column ordering of least fill, natural or COLAMD, chosen per discretisation at its
+first factorisation: :meth:`NewtonSolver.factor`) — and if that does
 not converge, it falls back to a damped
 Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
 residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
@@ -23,6 +24,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
+ORDERINGS = ("NATURAL", "COLAMD")  # SuperLU column orderings tried at a discretisation's first factorisation
 
 
 @dataclass
@@ -54,11 +56,32 @@ class NewtonSolver:
     def __init__(self, tolerance: float, max_iterations: int):
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self._factors = weakref.WeakKeyDictionary()  # discretisation -> SuperLU factors of its last chord solve
+        self._orderings = weakref.WeakKeyDictionary()  # discretisation -> its column ordering of least fill
+
+    def factor(self, problem, J):
+        """SuperLU factors of ``J``, a Jacobian of ``problem``, in the column ordering of least fill (L + U
+        nonzeros) for that discretisation: each of :data:`ORDERINGS` at its first factorisation, the lesser
+        kept.  The block-banded natural order wins for the anisotropic system (171 k vs 214 k nonzeros at
+        32 intervals), COLAMD for the isotropic one (6 183 vs 7 523 at 32: a solve 0.033 vs 0.055 ms)."""
+        ordering = self._orderings.get(problem)
+        if ordering is not None:
+            return spla.splu(J, permc_spec=ordering)
+        trials = {}
+        for name in ORDERINGS:
+            try:
+                trials[name] = spla.splu(J, permc_spec=name)
+            except RuntimeError:  # singular in this ordering
+                continue
+        if not trials:
+            raise RuntimeError("the Jacobian is singular in every column ordering")
+        best = min(trials, key=lambda name: trials[name].L.nnz + trials[name].U.nnz)
+        self._orderings[problem] = best
+        return trials[best]
 
     def prime(self, problem, x, p) -> None:
         """Factor the Jacobian of ``problem`` at (x, p) and keep it for the next chord solve on it
         (what a sweep's previous point leaves behind)."""
-        self._factors[problem] = spla.splu(problem.residual_and_jacobian(x, p)[1], permc_spec="NATURAL")
+        self._factors[problem] = self.factor(problem, problem.residual_and_jacobian(x, p)[1])
 
     def forget(self) -> None:
         """Drop every stored factorisation."""
@@ -69,7 +92,8 @@ class NewtonSolver:
         its = self.max_iterations if max_iterations is None else max_iterations
         p = np.asarray(p, float).ravel()  # converted once, not at every residual evaluation
         if fast and problem.fast_method == "chord":
-            res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem))
+            res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem),
+                                   factor=lambda J: self.factor(problem, J))
             if lu is not None:
                 self._factors[problem] = lu
             if res.converged:
@@ -84,8 +108,9 @@ class NewtonSolver:
         return damped_newton(problem, x0, p, self.tolerance, its)
 
 
-def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25):
+def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, factor=None):
     """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``.
+    ``factor``: J ↦ its LU factors (default SuperLU in the natural order).
 
     The first steps reuse ``lu`` if given (in a sweep: the factors of the neighbouring point's
     Jacobian).  Any factors are safe: a step is taken only if it lowers ‖R‖∞, stale factors are
@@ -104,7 +129,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         if lu is None:
             J = problem.residual_and_jacobian(x, p)[1]
             try:
-                lu = spla.splu(J, permc_spec="NATURAL")
+                lu = spla.splu(J, permc_spec="NATURAL") if factor is None else factor(J)
             except RuntimeError:
                 break
             last = lu
