@@ -50,7 +50,10 @@ class Simulation:
         self.cache = default_cache if cache is None else cache
         self.setup = ProblemSetup.from_problem(problem)
         self.model, self.compiled = self.cache.get(self.model_cls, problem, self.setup.n_nodes)
-        self.p = ca.DM(self.model.parameter_values(self.setup))
+        # the parameter vector as a numpy vector: every consumer takes one, and converting a DM of this size
+        # (the wall's quadrature rule is in it) costs ~0.15 ms a time, several times a point
+        values = self.model.parameter_values(self.setup)
+        self.p = np.asarray(values.full() if isinstance(values, ca.DM) else values, float).ravel()
 
     # --- building blocks the models' hooks use ------------------------------------------------
     @property
@@ -60,7 +63,7 @@ class Simulation:
 
     def parameters_with(self, **values) -> np.ndarray:
         """:attr:`p` with named parameters replaced (e.g. ``m_t=2.5`` for continuation)."""
-        return ca.DM(self.parameters.replace(np.asarray(self.p).ravel(), **values))
+        return self.parameters.replace(self.p, **values)
 
     def newton(self, x0, p=None, fast: bool = True, compiled=None, max_iterations: int | None = None) -> NewtonResult:
         """Newton from ``x0`` with this simulation's solver, on its compiled problem and parameters unless
