@@ -21,6 +21,7 @@ import numpy as np
 
 from granmodel import registry
 from granmodel.discretisation.cache import CompiledCache, default_cache
+from granmodel.discretisation.meshes import refinement
 from granmodel.errors import NoSteadyStateError, NotConvergedError
 from granmodel.models.base import ProblemSetup
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
@@ -126,9 +127,10 @@ class Simulation:
         sol = self._package(result, t0)
         opts = self.problem.solver
         if sol.converged and opts.error_estimate and sol.solver.error_estimate > opts.target_error \
-                and 2 * opts.mesh_intervals <= opts.max_mesh_intervals:
-            finer = Simulation(self.problem.replace("solver.mesh_intervals", 2 * opts.mesh_intervals),
-                               self.solver, self.cache)
+                and opts.mesh_intervals < opts.max_mesh_intervals:
+            n = min(refinement(opts.mesh_intervals, sol.solver.error_estimate, opts.target_error, opts.degree),
+                    opts.max_mesh_intervals)
+            finer = Simulation(self.problem.replace("solver.mesh_intervals", n), self.solver, self.cache)
             refined = finer.solve(warm_start=sol)
             refined.solver.message = (f"mesh refined from {opts.mesh_intervals} intervals (error estimate "
                                       f"{sol.solver.error_estimate:.2e} > target {opts.target_error:g}) "

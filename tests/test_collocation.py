@@ -117,3 +117,37 @@ def test_the_chord_factors_use_the_ordering_of_least_fill(solved):
     assert again.L.nnz + again.U.nnz == min(fills.values())
     b = np.linspace(1.0, 2.0, J.shape[0])
     assert np.max(np.abs(J @ lu.solve(b) - b)) <= 1e-9 * np.max(np.abs(b)) * max(1.0, abs(J).max())
+
+
+def test_refinement_and_coarsening_follow_the_error_model():
+    """The mesh chosen from an estimate: refining assumes the slow order d + 1 and aims at half the target,
+    coarsening assumes the fast order 2d and aims at the target; multiples of MESH_STEP; never the wrong
+    way."""
+    from granmodel.discretisation.meshes import MESH_STEP, coarsening, refinement
+
+    d = 5
+    for n, est in ((32, 1.6e-6), (32, 1.01e-6), (40, 3e-5), (13, 2e-6)):
+        m = refinement(n, est, 1e-6, d)
+        assert m > n and m % MESH_STEP == 0
+        assert est * (n / m) ** (d + 1) <= 0.5e-6 * (1 + 1e-12)  # predicted at or below half the target
+        assert est * (n / (m - MESH_STEP)) ** (d + 1) > 0.5e-6 or m - MESH_STEP <= n  # the least such multiple
+    assert refinement(32, 1.6e-6, 1e-6, d) == 40
+    for n, est in ((40, 1e-7), (40, 5e-7), (64, 1e-8), (32, 1e-12)):
+        m = coarsening(n, est, 1e-6, d)
+        assert m <= n and (m == n or m % MESH_STEP == 0)
+        assert est * (n / m) ** (2 * d) <= 1e-6 * (1 + 1e-12)  # predicted to meet the target
+    assert coarsening(40, 5e-7, 1e-6, d) == 40 and coarsening(40, 1e-7, 1e-6, d) == 32
+    assert refinement(32, float("inf"), 1e-6, d) == 33 and coarsening(32, float("nan"), 1e-6, d) == 32
+
+
+def test_an_under_resolved_mesh_is_refined_until_the_estimate_meets_the_target():
+    """Started on 8 intervals (estimate far above 1e-6), the solve refines, and what it reports is the
+    estimate on the mesh it ended on, at or below the target; its β agrees with a 64-interval solve."""
+    problem = Problem.model_validate({**BASE, "closure": "isotropic", "solver": {"mesh_intervals": 8}})
+    sol = Simulation(problem).solve()
+    assert sol.converged and "mesh refined from 8" in sol.solver.message
+    assert sol.solver.mesh_intervals > 8 and sol.solver.error_estimate <= problem.solver.target_error
+    first = Simulation(problem.replace("solver.max_mesh_intervals", 8)).solve()  # no refinement allowed
+    assert first.solver.error_estimate > problem.solver.target_error  # the coarse mesh's estimate says so
+    fine = Simulation(problem.replace("solver.mesh_intervals", 64)).solve()
+    assert abs(sol.summary["beta"] - fine.summary["beta"]) <= 1e-6 * fine.summary["beta"]

@@ -1,7 +1,38 @@
 """Mesh nodes of the models' coordinates (graded toward where the fields vary fastest)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+MESH_STEP = 8  # a mesh chosen from an error estimate has a multiple of this many intervals (few distinct builds)
+AIM = 0.5  # a refinement is predicted to bring the estimate to this fraction of the target (a coarsening, with
+#            the faster order, to the target itself: the two aims are the hysteresis between them)
+
+
+def intervals_for(n_intervals: int, estimate: float, target: float, order: int) -> int:
+    """The intervals at which the error estimate is predicted to be ``target``, from its value
+    ``estimate`` on ``n_intervals`` and the estimate taken ∝ N^−order, rounded up to a multiple of MESH_STEP
+    (docs/solver.md, "Mesh adaptation").  Only a choice: the estimate on the chosen mesh is computed and
+    checked as on any other.  For degree-d Gauss–Legendre collocation the summary's quantities converge
+    between O(N^−(d+1)) (the uniform order: heights by quadrature of the collocation polynomials) and
+    O(N^−2d) (values at the mesh nodes): refining, :func:`refinement` takes the slower order (more intervals);
+    coarsening, :func:`coarsening` the faster one (fewer removed)."""
+    if not (estimate > 0.0 and math.isfinite(estimate)):
+        return n_intervals
+    n = n_intervals * (estimate / target) ** (1.0 / order)
+    return int(MESH_STEP * math.ceil(n / MESH_STEP - 1e-9))
+
+
+def refinement(n_intervals: int, estimate: float, target: float, degree: int) -> int:
+    """The intervals to re-solve on after an estimate above the target (more than ``n_intervals``)."""
+    return max(intervals_for(n_intervals, estimate, AIM * target, degree + 1), n_intervals + 1)
+
+
+def coarsening(n_intervals: int, estimate: float, target: float, degree: int) -> int:
+    """The intervals to start the next point of a sweep on after an estimate below the target (at most
+    ``n_intervals``)."""
+    return min(intervals_for(n_intervals, estimate, target, 2 * degree), n_intervals)
 
 
 def mass_mesh(n_intervals: int, grading: float = 2.0) -> np.ndarray:

@@ -16,6 +16,7 @@ from pydantic import ValidationError
 from tqdm import tqdm  # the terminal bar: tqdm.auto warns in a notebook kernel without ipywidgets
 
 from granmodel import registry
+from granmodel.discretisation.meshes import coarsening
 from granmodel.errors import GranmodelError, InputError
 from granmodel.io import atomic_write_json, atomic_write_text, envelope, read_result, strict
 from granmodel.parameters.problem import Problem
@@ -256,8 +257,9 @@ def _convert_column(values, out, solutions, units: str):
 
 
 def _start_discretisation(problem: Problem, previous: Solution | None) -> Problem:
-    """Start on the mesh the previous point ended on (halved if its error estimate was far below
-    target) and, for the anisotropic model, at its truncation depth."""
+    """Start on the mesh the previous point ended on — or on the smaller one predicted from its error
+    estimate to meet the target (:func:`~granmodel.discretisation.meshes.coarsening`), never below
+    ``solver.mesh_intervals`` — and, for the anisotropic model, at its truncation depth."""
     opts = problem.solver
     if previous is None:
         return problem
@@ -267,8 +269,8 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
     if previous.solver.mesh_intervals <= opts.mesh_intervals:
         return problem
     n = previous.solver.mesh_intervals
-    if previous.solver.error_estimate is not None and previous.solver.error_estimate < opts.target_error / 100.0:
-        n //= 2
+    if previous.solver.error_estimate is not None and previous.solver.error_estimate < opts.target_error:
+        n = coarsening(n, previous.solver.error_estimate, opts.target_error, opts.degree)
     return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
 
 

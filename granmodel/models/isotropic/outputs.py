@@ -203,15 +203,17 @@ class IsotropicOutputs(Outputs):
         return self.fields(x)[:2]
 
     def pack_onto(self, compiled) -> np.ndarray:
-        """This solution's collocation polynomials (states and λ) evaluated at the other mesh's nodes and
-        Legendre points: two vectorised evaluations, no pressure inversion (Newton on that mesh removes the
-        interpolation error)."""
+        """This solution's collocation polynomials evaluated at the other mesh's nodes and Legendre points,
+        with λ there refined on the pressure equation (5.1)–(5.3) (:meth:`state`): the interpolated λ is a
+        degree-(d−1) polynomial whose error near the free surface left a start residual of 5e-2 on the
+        half mesh, the refined one 2e-5 (the error estimate's Newton then needs 1–2 chord steps, not 4–5)."""
         if compiled.n_end_algebraic:
             fine = self._interp
             return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
         xn, xc = compiled.mesh, compiled.collocation_x()
         nodes, _ = self._interp(xn)
-        states, lam = self._interp(xc.ravel())
+        states, _ = self._interp(xc.ravel())
+        lam = self.state(xc.ravel())[4]
         return compiled.pack(nodes, states.reshape(xc.shape + (-1,)), lam.reshape(xc.shape + (-1,)))
 
     def identities(self, profiles: dict) -> dict:
