@@ -26,7 +26,7 @@ from granmodel.errors import NoSteadyStateError, NotConvergedError
 from granmodel.models.base import ProblemSetup
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
 from granmodel.parameters.problem import Problem
-from granmodel.solution import Discrete, Solution, SolverReport
+from granmodel.solution import Discrete, HalfMesh, Solution, SolverReport
 from granmodel.solvers.continuation import geometric_continuation
 from granmodel.solvers.newton import NewtonResult, NewtonSolver
 
@@ -124,7 +124,7 @@ class Simulation:
                 result = self.newton(x0)
         if result is None or not result.converged:
             result = self._cold_solve()
-        sol = self._package(result, t0)
+        sol = self._package(result, t0, warm_start)
         opts = self.problem.solver
         if sol.converged and opts.error_estimate and sol.solver.error_estimate > opts.target_error \
                 and opts.mesh_intervals < opts.max_mesh_intervals:
@@ -215,7 +215,7 @@ class Simulation:
     def _declared(self) -> tuple:
         return self.model.summary_outputs, self.model.profile_outputs
 
-    def _package(self, result: NewtonResult, t0: float) -> Solution:
+    def _package(self, result: NewtonResult, t0: float, warm_start: Solution | None = None) -> Solution:
         if result.x is None:
             return self._no_solution(result, t0)
         X = result.x.copy()
@@ -234,14 +234,15 @@ class Simulation:
         if self.setup.tangential_rank < 2:
             flags.append("slip_partly_indeterminate: the wall transmits no tangential momentum along "
                          "a direction; the slip there is reported as 0")
+        half = None
         if result.converged and self.problem.solver.error_estimate:
-            report.error_estimate = self._error_estimate(out, summary)
+            report.error_estimate, half = self._error_estimate(out, summary, warm_start)
         summary["converged"] = report.converged
         summary["state"] = "thermalized"
         report.wall_time_s = time.perf_counter() - t0
         if not report.converged:
             flags.append(f"not converged: {result.message}")
-        discrete = Discrete(self.model_cls.name, self.compiled.mesh.copy(), X, dict(self.model.structure))
+        discrete = Discrete(self.model_cls.name, self.compiled.mesh.copy(), X, dict(self.model.structure), half)
         return Solution(self.problem, self.model_cls.name, summary, report, flags, outputs=out, discrete=discrete,
                         outputs_declared=self._declared())
 
@@ -254,14 +255,30 @@ class Simulation:
         return Solution(self.problem, self.model_cls.name, summary, report, [f"not converged: {result.message}"],
                         profiles={}, identities={}, outputs_declared=self._declared())
 
-    def _error_estimate(self, out, summary: dict) -> float:
-        """The model's error measure between this solution and the solve on half the intervals."""
+    def _error_estimate(self, out, summary: dict, warm_start: Solution | None = None) -> tuple:
+        """(the model's error measure between this solution and the solve on half the intervals, that
+        solve as a :class:`~granmodel.solution.HalfMesh`, or (inf, None) if it does not converge).
+
+        The half-mesh Newton starts from ``warm_start``'s half-mesh solution moved by the change of the
+        packed solution (in a sweep its neighbour's: the packed fine solution is as far from the half-mesh
+        solution as the two discretisations differ, which the neighbour's offset cancels), and if that
+        does not converge, from the packed solution itself.  Either way the half-mesh solution is Newton's
+        to the same tolerance, so the estimate does not depend on the start."""
         model, coarse = self.coarse()
-        res = self.newton(out.pack_onto(coarse), compiled=coarse)
+        packed = out.pack_onto(coarse)
+        res = None
+        previous = None if warm_start is None or warm_start.discrete is None else warm_start.discrete.half
+        if previous is not None and warm_start.discrete.model == self.model_cls.name \
+                and warm_start.discrete.structure == dict(self.model.structure) \
+                and len(previous.offset) == coarse.n_unknowns and np.array_equal(previous.mesh, coarse.mesh):
+            res = self.newton(packed + previous.offset, compiled=coarse)
+        if res is None or not res.converged:
+            res = self.newton(packed, compiled=coarse)
         if not res.converged:
-            return float("inf")
+            return float("inf"), None
         other = self._summary(model, coarse, res.x, self.p)
-        return float(self.model.discretisation_error(summary, other, self.setup))
+        half = HalfMesh(coarse.mesh.copy(), res.x - packed)
+        return float(self.model.discretisation_error(summary, other, self.setup)), half
 
     def _summary(self, model, compiled, X, p, out=None) -> dict:
         """The model's summary of X: its compiled summary where it has one (the evaluator's summary as the

@@ -49,14 +49,26 @@ class SolverReport:
 
 
 @dataclass(frozen=True)
+class HalfMesh:
+    """The error estimate's half-mesh solve of a solution: its mesh and the offset of its unknowns from this
+    solution packed onto that mesh (``Outputs.pack_onto``).  The next point of a sweep starts its own
+    half-mesh Newton from its packed solution plus this offset (docs/solver.md)."""
+
+    mesh: np.ndarray
+    offset: np.ndarray
+
+
+@dataclass(frozen=True)
 class Discrete:
     """The discrete solution behind a :class:`Solution`: model, mesh of its coordinate, the collocation
-    unknowns and the build structure (e.g. a truncation depth) — what a warm start needs."""
+    unknowns and the build structure (e.g. a truncation depth) — what a warm start needs; ``half``: its
+    error estimate's half-mesh solve (:class:`HalfMesh`), if one was made."""
 
     model: str
     mesh: np.ndarray
     unknowns: np.ndarray
     structure: dict
+    half: HalfMesh | None = None
 
 
 class Solution:

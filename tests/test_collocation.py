@@ -151,3 +151,21 @@ def test_an_under_resolved_mesh_is_refined_until_the_estimate_meets_the_target()
     assert first.solver.error_estimate > problem.solver.target_error  # the coarse mesh's estimate says so
     fine = Simulation(problem.replace("solver.mesh_intervals", 64)).solve()
     assert abs(sol.summary["beta"] - fine.summary["beta"]) <= 1e-6 * fine.summary["beta"]
+
+
+def test_the_half_mesh_start_from_a_neighbour_gives_the_same_estimate():
+    """The error estimate's half-mesh Newton started from the neighbour's half-mesh offset converges to the
+    same half-mesh solution as from the packed solution: the estimates agree to 1e-3 relative (they are
+    differences of order 1e-7 between summaries solved to the Newton tolerance); the solution keeps its own
+    half-mesh offset, and a neighbour on another mesh is ignored."""
+    problem = Problem.model_validate({**BASE, "closure": "isotropic", "solver": {"mesh_intervals": 32}})
+    first = Simulation(problem).solve()
+    assert first.discrete.half is not None and len(first.discrete.half.mesh) == 17  # 16 intervals
+    moved = problem.replace("vibration.theta_deg", 56.0)
+    from_neighbour = Simulation(moved).solve(warm_start=first)
+    alone = Simulation(moved).solve()
+    a, b = from_neighbour.solver.error_estimate, alone.solver.error_estimate
+    assert 0 < a and abs(a - b) <= 1e-3 * b
+    other = Simulation(problem.replace("solver.mesh_intervals", 48)).solve()  # its half mesh has 24 intervals
+    crossed = Simulation(moved).solve(warm_start=other)
+    assert abs(crossed.solver.error_estimate - b) <= 1e-3 * b
