@@ -1,7 +1,7 @@
 """Profiles, summary quantities and conservation checks of a solved Chapter 4/6 problem."""
 from __future__ import annotations
 
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -199,9 +199,8 @@ class AnisotropicOutputs(Outputs):
         """ln ν on [a, b] inside one mesh interval, interpolated at Chebyshev points (one evaluation;
         ``log_nu``: its values at :func:`_chebyshev_nodes` if already evaluated); the states are polynomials
         there and λ a smooth function of them, so this is exact to round-off."""
-        c = np.polynomial.chebyshev.Chebyshev
-        nodes = _chebyshev_nodes(a, b, points)
-        return c.fit(nodes, self._log_nu(nodes) if log_nu is None else log_nu, points - 1, domain=[a, b])
+        values = self._log_nu(_chebyshev_nodes(a, b, points)) if log_nu is None else np.asarray(log_nu, float)
+        return np.polynomial.chebyshev.Chebyshev(_chebyshev_interpolation(points) @ values, domain=[a, b])
 
     @cached_property
     def _dense(self):
@@ -273,13 +272,14 @@ class AnisotropicOutputs(Outputs):
                     best, best_value = z, fit(z)
         return float(best)
 
-    def mass_flow(self, y_nodes=None) -> np.ndarray:
+    def mass_flow(self, y_nodes=None, y_top=None) -> np.ndarray:
         """(∫ν u_t dz, ∫ν u_τ dz) = m_t ∫ u e^{−ζ} dζ, plus the uniform tail above ζ_top (``y_nodes``: the
-        states at the 12-point Gauss nodes of every interval, if already evaluated)."""
+        states at the 12-point Gauss nodes of every interval, ``y_top`` (1, n) at ζ_top, if already evaluated)."""
         nodes, weights = gauss_points(self.compiled.mesh, GAUSS_POINTS)
         y = self._interp(nodes)[0] if y_nodes is None else y_nodes
         u = self.model.states.unpack(y)["u"]
-        tail = self.model.states.unpack(self._interp(np.array([self.zeta_top]))[0])["u"][0] * np.exp(-self.zeta_top)
+        y_top = self._interp(np.array([self.zeta_top]))[0] if y_top is None else y_top
+        tail = self.model.states.unpack(y_top)["u"][0] * np.exp(-self.zeta_top)
         return self.m_t * ((weights * np.exp(-nodes)) @ u + tail)
 
     # --- results -------------------------------------------------------------------------
@@ -309,22 +309,33 @@ class AnisotropicOutputs(Outputs):
         """The SUMMARY keys; "top" values where ν = TOP_VOLUME_FRACTION (:meth:`top_zeta`)."""
         z_top, z_peak, y_gauss = self._summary_searches()
         z99 = -np.log(1.0 - MASS_FRACTION_HEIGHT)
-        f = self._summary_fields(np.array([0.0, z_top, z_peak]))
-        heights = self.height(np.array([z_peak, z99]))
-        flow = self.mass_flow(y_gauss)
+        # every point the rest needs in one state evaluation: the fields at the floor, the top and the peak,
+        # the truncation ζ_top, and the Gauss nodes of the partial segments of height(z_peak), height(β)
+        mesh = self.compiled.mesh
+        ends = np.array([z_peak, z99])
+        i = np.clip(np.searchsorted(mesh, ends, side="right") - 1, 0, len(mesh) - 2)
+        points = np.concatenate([[0.0, z_top, z_peak, self.zeta_top], _segment_nodes(mesh[i], ends).ravel()])
+        y, lam = self.state(points)
+        nu = self.model.packing(lam)[0]
+        f = self._summary_fields(points[:3], y[:3], lam[:3])
+        h = self.m_t * np.exp(-points[4:]) / nu[4:]  # dz/dζ, as _h
+        heights = self._cumulative_z[i] + self._segment_z(mesh[i], ends, h)  # as height(ends)
+        flow = self.mass_flow(y_gauss, y[3:4])
         out = {"T_sqrt_base": f["w"][0], "T_sqrt_top": f["w"][1], "T_base": f["T"][0], "T_top": f["T"][1],
                "nu_base": f["nu"][0], "nu_max": f["nu"][2], "beta_d": heights[0], "beta": heights[1],
                "u_t": f["u_t"][0], "u_tau": f["u_tau"][0], "slip": np.hypot(f["u_t"][0], f["u_tau"][0]),
                "slip_direction_deg": slip_direction_deg(f["u_t"][0], f["u_tau"][0], f["w"][0]),
                "q_base": f["q"][0], "mass_flow_t": flow[0], "mass_flow_tau": flow[1],
-               "nu_truncation": self.top_volume_fraction()}
+               "nu_truncation": nu[3]}  # as top_volume_fraction()
         for name in ("T_n", "T_t", "T_tau", "u_t", "u_tau"):
             out[f"{name}_base"], out[f"{name}_top"] = f[name][0], f[name][1]
         return {k: float(v) for k, v in out.items()}
 
-    def _summary_fields(self, zeta) -> dict:
-        """The fields of :meth:`fields` that the summary reports (no gradients: no local solve)."""
-        y, lam = self.state(zeta)
+    def _summary_fields(self, zeta, y=None, lam=None) -> dict:
+        """The fields of :meth:`fields` that the summary reports (no gradients: no local solve); ``y``,
+        ``lam``: :meth:`state` at ``zeta``, if already evaluated."""
+        if y is None:
+            y, lam = self.state(zeta)
         nu = self.model.packing(lam)[0]
         Y = self.model.states.unpack(y)
         w = np.exp(Y["ln_w"])
@@ -396,6 +407,19 @@ def _chebyshev_nodes(a: float, b: float, points: int) -> np.ndarray:
     """Chebyshev points of the first kind on [a, b]."""
     s = np.cos(np.pi * (np.arange(points) + 0.5) / points)
     return 0.5 * (b - a) * (s + 1.0) + a
+
+
+@lru_cache(maxsize=None)
+def _chebyshev_interpolation(points: int) -> np.ndarray:
+    """The matrix from values at the ``points`` Chebyshev points of the first kind (:func:`_chebyshev_nodes`)
+    to the coefficients of the Chebyshev series of degree points − 1 through them, by discrete
+    orthogonality: c_k = (2 − δ_k0)/n Σ_j f_j cos(πk(j + ½)/n) (the interpolant a least-squares fit of that
+    degree returns, without the fit)."""
+    k, j = np.arange(points)[:, None], np.arange(points)[None, :]
+    matrix = (2.0 / points) * np.cos(np.pi * k * (j + 0.5) / points)
+    matrix[0] *= 0.5
+    matrix.flags.writeable = False
+    return matrix
 
 
 def _real_roots_in(poly, a: float, b: float) -> list:
