@@ -15,7 +15,9 @@ build serves every parameter value of a sweep.
 The build differentiates small graphs only: one interval's equations (:func:`interval_function`, shared by
 every interval: the mesh position and length are its inputs) and the two ends' rows (:func:`ends_function`);
 R and the Jacobian's nonzeros are these functions on every interval's unknowns, scattered into the global
-CSC pattern.  CasADi's AD of the whole residual graph gives the same pattern and values
+CSC pattern.  The interval's graph has its common subexpressions merged (``ca.cse``: 24 % fewer
+instructions for the whole anisotropic residual, bit-identical values) before it is inlined; the ends'
+graph (the wall's quadrature) is not: merging it costs 0.1–0.3 s a build for a few µs a residual.  CasADi's AD of the whole residual graph gives the same pattern and values
 (tests/test_collocation.py) in 3–5× the build time.
 """
 from __future__ import annotations
@@ -126,7 +128,8 @@ def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray):
     z = ca.vertcat(ys[0], *[v for j in range(degree) for v in (ys[j + 1], algebraic[j])], y_next)
     r = ca.vertcat(*eqs)
     J = ca.jacobian(r, z)
-    return ca.Function("interval", [z, start, h, p], [r, ca.vertcat(*J.nonzeros())]), J.sparsity()
+    r, nonzeros = ca.cse([r, ca.vertcat(*J.nonzeros())])  # common subexpressions merged once, then inlined N times
+    return ca.Function("interval", [z, start, h, p], [r, nonzeros]), J.sparsity()
 
 
 def ends_function(model, x_base: float, x_top: float):
@@ -151,8 +154,9 @@ def ends_function(model, x_base: float, x_top: float):
     parts += list(top.values())
     z, r = ca.vertcat(*unknowns), ca.vertcat(*parts)
     J = ca.jacobian(r, z)
+    nonzeros = ca.vertcat(*J.nonzeros())
     sizes = [{name: int(block.shape[0]) for name, block in blocks.items()} for blocks in (base, top)]
-    return ca.Function("ends", [z, p], [r, ca.vertcat(*J.nonzeros())]), J.sparsity(), *sizes
+    return ca.Function("ends", [z, p], [r, nonzeros]), J.sparsity(), *sizes
 
 
 class CollocationProblem:
