@@ -170,7 +170,8 @@ class Model(ABC):
 
     @abstractmethod
     def rhs(self, x, y, a, p):
-        """dy/dx at one collocation point (CasADi)."""
+        """dy/dx at one collocation point (CasADi; ``x`` is an SX scalar: the discretisation builds one
+        interval's equations for all intervals, the position an input)."""
 
     @abstractmethod
     def algebraic(self, x, y, a, p):
