@@ -105,7 +105,7 @@ class NewtonSolver:
             res = _norm(_residual(problem, x, p))
             if res <= self.tolerance:
                 return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-fast-newton")
-        return damped_newton(problem, x0, p, self.tolerance, its)
+        return damped_newton(problem, x0, p, self.tolerance, its, factor=lambda J: self.factor(problem, J))
 
 
 def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, factor=None):
@@ -149,8 +149,9 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
     return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence"), last
 
 
-def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:
-    """Newton with backtracking line search on the max-norm of the residual."""
+def damped_newton(problem, x0, p, tolerance, max_iterations, factor=None) -> NewtonResult:
+    """Newton with backtracking line search on the max-norm of the residual.  ``factor``: J ↦ its LU factors
+    (default: scipy's ``spsolve``, SuperLU in COLAMD order, for each step)."""
     x = np.asarray(x0, float).copy()
     r = _residual(problem, x, p)
     res = _norm(r)
@@ -164,7 +165,7 @@ def damped_newton(problem, x0, p, tolerance, max_iterations) -> NewtonResult:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", spla.MatrixRankWarning)  # exactly singular: a failed step
-                step = spla.spsolve(J, -r_now)
+                step = spla.spsolve(J, -r_now) if factor is None else factor(J).solve(-r_now)
         except (RuntimeError, spla.MatrixRankWarning) as exc:  # singular factorisation
             return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history)
         if not np.all(np.isfinite(step)):

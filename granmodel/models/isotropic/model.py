@@ -263,7 +263,11 @@ class IsotropicFreeSurface(Model):
             return np.log(max(supply, 1e-300)) - np.log(max(np.trapezoid(rate, xs), 1e-300))
 
         grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
-        vals = np.array([mismatch(g) for g in grid])
+        # the scan's dissipation profiles in one vectorised pass (the values mismatch gives, point by point)
+        w_grid = np.exp(grid)[:, None] * np.ones_like(xs)[None, :]
+        rates = self._dissipation_profile(np.broadcast_to(xs, w_grid.shape), w_grid, m_t, e)
+        supplies = np.array([float(base(w, p)[1]) for w in np.exp(grid)])
+        vals = np.log(np.maximum(supplies, 1e-300)) - np.log(np.maximum(np.trapezoid(rates, xs, axis=1), 1e-300))
         sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
         logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
         w = np.exp(logw)
