@@ -149,13 +149,20 @@ class Simulation:
         return sol
 
     def _on_this_mesh(self, d: Discrete) -> bool:
-        return len(d.unknowns) == self.compiled.n_unknowns and np.array_equal(d.mesh, self.compiled.mesh)
+        return self._fits(d.unknowns, d.mesh, self.compiled)
+
+    @staticmethod
+    def _fits(unknowns, mesh, compiled) -> bool:
+        """Whether ``unknowns`` on ``mesh`` are a vector of ``compiled``'s discretisation."""
+        return len(unknowns) == compiled.n_unknowns and np.array_equal(mesh, compiled.mesh)
+
+    def _same_build(self, d: Discrete | None) -> bool:
+        """Whether ``d`` is of this model with this build structure."""
+        return d is not None and d.model == self.model_cls.name and d.structure == dict(self.model.structure)
 
     def _same_mesh(self, d: Discrete | None):
         """The unknowns of ``d`` if it is of this model, on this mesh, with this build structure, else None."""
-        if d is None or d.model != self.model_cls.name or d.structure != dict(self.model.structure):
-            return None
-        return d.unknowns if self._on_this_mesh(d) else None
+        return d.unknowns if self._same_build(d) and self._on_this_mesh(d) else None
 
     def _warm_unknowns(self, warm_start: Solution | None):
         """A previous solution of the same model: its unknowns as they are on the same mesh, else the
@@ -267,11 +274,9 @@ class Simulation:
         model, coarse = self.coarse()
         packed = out.pack_onto(coarse)
         res = None
-        previous = None if warm_start is None or warm_start.discrete is None else warm_start.discrete.half
-        if previous is not None and warm_start.discrete.model == self.model_cls.name \
-                and warm_start.discrete.structure == dict(self.model.structure) \
-                and len(previous.offset) == coarse.n_unknowns and np.array_equal(previous.mesh, coarse.mesh):
-            res = self.newton(packed + previous.offset, compiled=coarse)
+        d = None if warm_start is None else warm_start.discrete
+        if self._same_build(d) and d.half is not None and self._fits(d.half.offset, d.half.mesh, coarse):
+            res = self.newton(packed + d.half.offset, compiled=coarse)
         if res is None or not res.converged:
             res = self.newton(packed, compiled=coarse)
         if not res.converged:

@@ -17,8 +17,9 @@ every interval: the mesh position and length are its inputs) and the two ends' r
 R and the Jacobian's nonzeros are these functions on every interval's unknowns, scattered into the global
 CSC pattern.  The interval's graph has its common subexpressions merged (``ca.cse``: 24 % fewer
 instructions for the whole anisotropic residual, bit-identical values) before it is inlined; the ends'
-graph (the wall's quadrature) is not: merging it costs 0.1–0.3 s a build for a few µs a residual.  CasADi's AD of the whole residual graph gives the same pattern and values
-(tests/test_collocation.py) in 3–5× the build time.
+graph (the wall's quadrature) is not: merging it costs 0.1–0.3 s a build for a few µs a residual.
+CasADi's AD of the whole residual graph gives the same pattern and values (tests/test_collocation.py) in
+3–5× the build time.
 """
 from __future__ import annotations
 
@@ -29,8 +30,9 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-CACHED_POINT_SETS = (64, 16)  # interpolant: point sets of at least 64 points go through cached sparse
-#                               interpolation matrices (16 sets per build kept); smaller ones are evaluated directly
+CACHED_MIN_POINTS = 64  # interpolant: point sets of at least this many points go through cached sparse
+#                         interpolation matrices; smaller ones are evaluated directly
+CACHED_POINT_SETS = 16  # interpolation matrices kept per build (the most recently used point sets)
 
 
 class NumericFunction:
@@ -321,14 +323,13 @@ class CollocationProblem:
         States use the degree-d polynomial through the interval start and the d Legendre
         points; algebraics the degree-(d−1) polynomial through the Legendre points.
         """
-        u = self.unpack(X)
-        states = np.concatenate([u["nodes"][:-1, None, :], u["states"]], axis=1)  # (N, d+1, ns)
-        algebraic = u["algebraic"]
         flat = np.asarray(X, float).ravel()
+        state_positions, algebraic_positions = self.interval_positions
+        states, algebraic = flat[state_positions], flat[algebraic_positions]  # (N, d+1, ns), (N, d, na)
 
         def evaluate(x):
             x = np.asarray(x, float)
-            if x.ndim == 1 and x.size >= CACHED_POINT_SETS[0]:  # a scan or a quadrature rule: the same points
+            if x.ndim == 1 and x.size >= CACHED_MIN_POINTS:  # a scan or a quadrature rule: the same points
                 Ly, La = self._matrices_at(x)                    # on every solution of this mesh
                 return (Ly @ flat).reshape(-1, self.n_states), (La @ flat).reshape(-1, self.n_algebraic)
             i, s = self._locate(x)
@@ -339,14 +340,14 @@ class CollocationProblem:
         return evaluate
 
     def _matrices_at(self, x: np.ndarray) -> tuple:
-        """:meth:`interpolation_matrices` at ``x``, kept for the last CACHED_POINT_SETS[1] point sets."""
+        """:meth:`interpolation_matrices` at ``x``, kept for the last CACHED_POINT_SETS point sets."""
         key = x.tobytes()
         with self._matrices_lock:
             found = self._matrices.pop(key, None)
             if found is None:
                 found = self.interpolation_matrices(x)
             self._matrices[key] = found  # most recent last
-            while len(self._matrices) > CACHED_POINT_SETS[1]:
+            while len(self._matrices) > CACHED_POINT_SETS:
                 self._matrices.pop(next(iter(self._matrices)))
         return found
 

@@ -269,7 +269,7 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
     if previous.solver.mesh_intervals <= opts.mesh_intervals:
         return problem
     n = previous.solver.mesh_intervals
-    if previous.solver.error_estimate is not None and previous.solver.error_estimate < opts.target_error:
+    if previous.solver.error_estimate is not None:  # (an estimate at or above the target keeps n)
         n = coarsening(n, previous.solver.error_estimate, opts.target_error, opts.degree)
     return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
 

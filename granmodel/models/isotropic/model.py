@@ -256,18 +256,17 @@ class IsotropicFreeSurface(Model):
         xs = 1.0 - np.linspace(0.0, 1.0, 401) ** 2  # fine near the free surface
         xs = xs[::-1]
 
+        def mismatches(logws):  # log supply − log dissipation at each base temperature, in one vectorised pass
+            w = np.exp(np.asarray(logws, float))[:, None] * np.ones_like(xs)[None, :]
+            rates = self._dissipation_profile(np.broadcast_to(xs, w.shape), w, m_t, e)
+            supplies = np.array([float(base(wk, p)[1]) for wk in w[:, 0]])
+            return np.log(np.maximum(supplies, 1e-300)) - np.log(np.maximum(np.trapezoid(rates, xs, axis=1), 1e-300))
+
         def mismatch(logw):
-            w = np.exp(logw)
-            rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t, e)
-            supply = float(base(w, p)[1])
-            return np.log(max(supply, 1e-300)) - np.log(max(np.trapezoid(rate, xs), 1e-300))
+            return float(mismatches([logw])[0])
 
         grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
-        # the scan's dissipation profiles in one vectorised pass (the values mismatch gives, point by point)
-        w_grid = np.exp(grid)[:, None] * np.ones_like(xs)[None, :]
-        rates = self._dissipation_profile(np.broadcast_to(xs, w_grid.shape), w_grid, m_t, e)
-        supplies = np.array([float(base(w, p)[1]) for w in np.exp(grid)])
-        vals = np.log(np.maximum(supplies, 1e-300)) - np.log(np.maximum(np.trapezoid(rates, xs, axis=1), 1e-300))
+        vals = mismatches(grid)
         sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
         logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
         w = np.exp(logw)

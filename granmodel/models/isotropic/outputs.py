@@ -80,9 +80,13 @@ class IsotropicOutputs(Outputs):
         x = np.asarray(x, float)
         y, a = self._interp(x)
         w, q = self.model.from_states(y)
-        lam = self.model.refine_logit(self.model.algebraics.unpack(a)["logit_nu"], self.m_t * (1.0 - x), w**2, self.e)
+        lam = self._refined_logit(x, w, a)
         nu, free = self.model.packing(lam)
         return w, q, nu, free, lam
+
+    def _refined_logit(self, x, w, a):
+        """λ at x from the interpolated λ (in ``a``) by the model's Newton steps on p(ν, w²) = m_t(1 − x)."""
+        return self.model.refine_logit(self.model.algebraics.unpack(a)["logit_nu"], self.m_t * (1.0 - x), w**2, self.e)
 
     def fields(self, x):
         """w, q, ν at mass fractions x ∈ [0, 1] (ν = 0 at the free surface x = 1)."""
@@ -212,8 +216,9 @@ class IsotropicOutputs(Outputs):
             return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
         xn, xc = compiled.mesh, compiled.collocation_x()
         nodes, _ = self._interp(xn)
-        states, _ = self._interp(xc.ravel())
-        lam = self.state(xc.ravel())[4]
+        x = xc.ravel()
+        states, a = self._interp(x)
+        lam = self._refined_logit(x, self.model.from_states(states)[0], a)  # as state(x)
         return compiled.pack(nodes, states.reshape(xc.shape + (-1,)), lam.reshape(xc.shape + (-1,)))
 
     def identities(self, profiles: dict) -> dict:
