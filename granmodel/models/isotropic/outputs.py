@@ -85,7 +85,8 @@ class IsotropicOutputs(Outputs):
         return w, q, nu, free, lam
 
     def _refined_logit(self, x, w, a):
-        """λ at x from the interpolated λ (in ``a``) by the model's Newton steps on p(ν, w²) = m_t(1 − x)."""
+        """λ at x from the interpolated λ (in ``a``) by the model's Newton steps on p(ν, w²) = m_t(1 − x)
+        ((5.1)–(5.3): the normal stress is the weight of the mass above)."""
         return self.model.refine_logit(self.model.algebraics.unpack(a)["logit_nu"], self.m_t * (1.0 - x), w**2, self.e)
 
     def fields(self, x):
