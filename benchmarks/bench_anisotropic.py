@@ -5,13 +5,13 @@ Driven case of Figs 6.36–6.40 (θ = 54.74°, ξ_nt = 0), square array, default
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, profile_table, timed
 
 from granmodel import NewtonSolver, Problem, sweep
+from granmodel.io import atomic_write_json
 
 
 def main() -> dict:
@@ -63,4 +63,4 @@ if __name__ == "__main__":
                 print(f"    {row['cumulative_share']:6.1%}  {row['calls']:6d} calls  {row['function']}")
         else:
             print(f"{k:32s} {v}")
-    Path(__file__).with_name("results_anisotropic.json").write_text(json.dumps(rep, indent=1))
+    atomic_write_json(Path(__file__).with_name("results_anisotropic.json"), rep)

@@ -5,7 +5,6 @@ Times are wall-clock medians on this machine; each line states the achieved accu
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -14,6 +13,7 @@ import numpy as np
 
 from granmodel import NewtonSolver, Problem, Simulation, sweep
 from granmodel.discretisation.cache import default_cache
+from granmodel.io import atomic_write_json
 
 CONFIG = {
     "closure": "isotropic",
@@ -183,4 +183,4 @@ if __name__ == "__main__":
                 print(f"    {row['cumulative_share']:6.1%}  {row['calls']:6d} calls  {row['function']}")
         else:
             print(f"{k:32s} {v}")
-    Path(__file__).with_name("results.json").write_text(json.dumps(rep, indent=1))
+    atomic_write_json(Path(__file__).with_name("results.json"), rep)

@@ -8,13 +8,13 @@ the results must be identical (checked).
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from granmodel import Problem, grid_sweep
+from granmodel.io import atomic_write_json
 
 CONFIG = {
     "closure": "isotropic",
@@ -73,4 +73,4 @@ if __name__ == "__main__":
     rep = main(a.side, a.workers)
     for k, v in rep.items():
         print(f"{k:28s} {v}")
-    Path(__file__).with_name("results_scale_out.json").write_text(json.dumps(rep, indent=1))
+    atomic_write_json(Path(__file__).with_name("results_scale_out.json"), rep)
