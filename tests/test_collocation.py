@@ -50,6 +50,30 @@ def test_the_assembled_jacobian_is_the_whole_graphs_ad(solved):
         np.testing.assert_array_equal(r, c.residual_values(point, p))
 
 
+def test_the_evaluated_residual_is_the_symbolic_graphs(solved):
+    """Newton's R (the intervals' SX graph and the ends', MX for a model with vectorised ends) equals the one SX
+    graph that design and sensitivities embed, at the solution and off it."""
+    sim, X, Y, p = solved
+    c = sim.compiled
+    assert c.model.vectorised_ends == (sim.model_cls.name == "isotropic")
+    for point in (X, Y):
+        expected = np.asarray(c.residual(point, p)).ravel()
+        got = c.residual_values(point, p)
+        assert np.max(np.abs(got - expected)) <= 1e-13 * max(1.0, np.max(np.abs(expected)))
+
+
+def test_the_base_values_are_the_symbolic_base_function():
+    """The isotropic base state evaluated through its MX build (summaries, outputs, the cold guess) equals the
+    SX base function (the symbolic summary's) on and off the solution's base temperature."""
+    sim = Simulation(Problem.model_validate({**BASE, "closure": "isotropic"}))
+    for w0 in (0.3, 1.7, 6.0):
+        values = sim.model.base_values(w0, sim.p)
+        for name, expected in zip(("u", "q0", "M", "F", "D"), sim.model.base_function()(w0, sim.p)):
+            expected = np.asarray(expected)
+            got = np.asarray(values[name]).reshape(expected.shape)
+            np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-15 * max(1.0, np.abs(expected).max()))
+
+
 def test_the_jacobian_matches_central_differences_of_the_residual(solved):
     """Column by column against (R(X + h e_k) − R(X − h e_k)) / 2h on every column of the base, an interior
     interval and the top (independent of CasADi's AD), at the solution (off it, the anisotropic residual's

@@ -20,12 +20,18 @@ import numpy as np
 I3 = np.eye(3)
 
 
-def as_sx(A):
-    """A 2-index result as a CasADi SX matrix (results may come back as SX or object arrays)."""
-    if isinstance(A, ca.SX):
+def as_symbolic(A):
+    """A 2-index result (a CasADi matrix or an object array of entries) as one CasADi matrix of its entries'
+    kind: MX if any entry is MX (a graph of whole-vector operations, such as the wall's quadrature sums),
+    else SX."""
+    if isinstance(A, (ca.SX, ca.MX)):
         return A
     A = np.asarray(A, dtype=object)
-    return ca.vertcat(*[ca.horzcat(*[ca.SX(a) for a in row]) for row in A])
+    kind = ca.MX if any(isinstance(a, ca.MX) for a in A.ravel()) else ca.SX
+    return ca.vertcat(*[ca.horzcat(*[kind(a) for a in row]) for row in A])
+
+
+as_sx = as_symbolic  # the name plugins written before MX ends graphs import
 
 
 def _dev(A):

@@ -106,9 +106,9 @@ def legendre_tableau(degree: int):
 
 
 def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray):
-    """One mesh interval's equations and their Jacobian, (Function, Jacobian sparsity).
+    """One mesh interval's equations and their Jacobian, (Function, its residual alone, Jacobian sparsity).
 
-    The Function maps (z, x_i, h, p) to (r, the Jacobian's nonzeros dr/dz in CSC order): z = (y_i, (y_ij,
+    The Function maps (z, x_i, h, p) to (r, the Jacobian's nonzeros dr/dz in CSC order), the second to r: z = (y_i, (y_ij,
     a_ij)_{j=1..d}, y_{i+1}) the interval's unknowns, in the order they sit in X, x_i its start, h its
     length; r = ((C·y)_j − h f(x_ij, y_ij, a_ij, p), g(x_ij, y_ij, a_ij, p))_{j=1..d}, then continuity
     y_{i+1} − Σ_k D_k y_ik, with x_ij = x_i + h τ_j.  Every interval shares it, so the Jacobian is
@@ -130,21 +130,26 @@ def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray):
     z = ca.vertcat(ys[0], *[v for j in range(degree) for v in (ys[j + 1], algebraic[j])], y_next)
     r = ca.vertcat(*eqs)
     J = ca.jacobian(r, z)
-    r, nonzeros = ca.cse([r, ca.vertcat(*J.nonzeros())])  # common subexpressions merged once, then inlined N times
-    return ca.Function("interval", [z, start, h, p], [r, nonzeros]), J.sparsity()
+    r, nonzeros = ca.cse([r, ca.vertcat(*J.nonzeros())])  # common subexpressions merged once
+    inputs = [z, start, h, p]
+    return ca.Function("interval", inputs, [r, nonzeros]), ca.Function("interval_r", inputs, [r]), J.sparsity()
 
 
-def ends_function(model, x_base: float, x_top: float):
-    """The rows at the two ends, (Function, Jacobian sparsity, base block sizes, top block sizes).
+def ends_function(model, x_base: float, x_top: float, symbols=ca.SX):
+    """The rows at the two ends, (Function, its residual alone, Jacobian sparsity, base block sizes, top block sizes).
+
+    ``symbols``: ca.SX (scalar graph) or ca.MX (the wall's quadrature sums as whole-vector operations:
+    :attr:`granmodel.models.base.Model.vectorised_ends`).  Both give the same Jacobian sparsity — the MX
+    Jacobian is projected onto the SX one, whose pattern is exact — and the same values.
 
     The Function maps (z, p) to (r, the Jacobian's nonzeros dr/dz in CSC order): z = (y(x_0), a_base,
     y(x_N), a_top) — the end algebraics (empty for a model without them) — and r = (g at the base, the
     model's named base blocks, g at the top, its named top blocks), in the order the blocks are returned by
     ``boundary_residual``."""
     ns, nb = model.states.size, model.end_algebraics.size
-    p = ca.SX.sym("p", model.parameters.size)
-    y_first, y_last = ca.SX.sym("y_base", ns), ca.SX.sym("y_top", ns)
-    a_base, a_top = (ca.SX.sym("a_base", nb), ca.SX.sym("a_top", nb)) if nb else (None, None)
+    p = symbols.sym("p", model.parameters.size)
+    y_first, y_last = symbols.sym("y_base", ns), symbols.sym("y_top", ns)
+    a_base, a_top = (symbols.sym("a_base", nb), symbols.sym("a_top", nb)) if nb else (None, None)
     base, top = model.boundary_residual(y_first, y_last, p, a_base, a_top)
     parts, unknowns = [], [y_first, y_last]
     if nb:
@@ -156,9 +161,13 @@ def ends_function(model, x_base: float, x_top: float):
     parts += list(top.values())
     z, r = ca.vertcat(*unknowns), ca.vertcat(*parts)
     J = ca.jacobian(r, z)
-    nonzeros = ca.vertcat(*J.nonzeros())
     sizes = [{name: int(block.shape[0]) for name, block in blocks.items()} for blocks in (base, top)]
-    return ca.Function("ends", [z, p], [r, nonzeros]), J.sparsity(), *sizes
+    if symbols is ca.SX:
+        sparsity, nonzeros = J.sparsity(), ca.vertcat(*J.nonzeros())
+    else:
+        sparsity = ends_function(model, x_base, x_top)[2]  # the exact pattern (MX's may hold structural zeros)
+        r, nonzeros = ca.cse([r, ca.project(J, sparsity).nz[:]])  # the model builds the quadrature's sums twice
+    return ca.Function("ends", [z, p], [r, nonzeros]), ca.Function("ends_r", [z, p], [r]), sparsity, *sizes
 
 
 class CollocationProblem:
@@ -175,8 +184,9 @@ class CollocationProblem:
         self.fast_method = model.fast_method
         self.tau, C, D = legendre_tableau(degree)
         ns, na, N = self.n_states, self.n_algebraic, n_intervals
-        interval, interval_sparsity = interval_function(model, self.tau, C, D)
-        ends, ends_sparsity, base, top = ends_function(model, self.mesh[0], self.mesh[-1])
+        interval, interval_r, interval_sparsity = interval_function(model, self.tau, C, D)
+        ends, ends_r, ends_sparsity, base, top = ends_function(model, self.mesh[0], self.mesh[-1],
+                                                       ca.MX if model.vectorised_ends else ca.SX)
         self.n_unknowns = n = N * self._stride + ns + 2 * nb
         pos = self.positions
         # each interval's unknowns z = (y_i, (y_ij, a_ij)_j, y_{i+1}) and rows (its d(ns + na) + ns equations)
@@ -197,15 +207,26 @@ class CollocationProblem:
                 rows[name] = slice(start, start + size)
                 start += size
         self.residual_rows = rows  # name of a boundary block -> its rows of R
-        # R and the Jacobian's nonzeros: the interval function on every interval, the ends function once
-        X, p = ca.SX.sym("X", n), ca.SX.sym("p", model.parameters.size)
-        r_ends, j_ends = ends(X[end_columns.tolist()], p)
-        r_parts, j_parts = [], []
-        for i in range(N):
-            r_i, j_i = interval(X[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i], p)
-            r_parts.append(r_i)
-            j_parts.append(j_i)
-        R = ca.vertcat(r_ends[:n_base], *r_parts, r_ends[n_base:])
+        # R and the Jacobian's nonzeros: the interval function mapped over the intervals, the ends function once
+        # The intervals' rows are one SX graph with the interval's inlined N times (mesh positions as constants:
+        # twice as fast as a map over the intervals); the ends' rows are called from an MX graph, so that
+        # vectorised (MX) ends are evaluated as such.
+        Xs, ps = ca.SX.sym("X", n), ca.SX.sym("p", model.parameters.size)
+        inlined = [interval(Xs[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i], ps)
+                   for i in range(N)]
+        inputs = [Xs, ps]
+        intervals = ca.Function("intervals", inputs, [ca.vertcat(*[r for r, _ in inlined]),
+                                                      ca.vertcat(*[j for _, j in inlined])])
+        intervals_r = ca.Function("intervals_r", inputs, [ca.vertcat(*[r for r, _ in inlined])])
+        X, p = ca.MX.sym("X", n), ca.MX.sym("p", model.parameters.size)
+        z_ends = X[end_columns.tolist()]
+
+        def rows(r_ends, r_intervals):  # R in row order: the base's rows, the intervals', the top's
+            return ca.vertcat(r_ends[:n_base], r_intervals, r_ends[n_base:])
+
+        r_ends, j_ends = ends(z_ends, p)
+        r_intervals, j_intervals = intervals(X, p)
+        R = rows(r_ends, r_intervals)
         # the Jacobian's pattern from the blocks' (row, column) triplets; its nonzeros in CSC order
         trip_rows = [end_rows[np.array(ends_sparsity.row(), dtype=int)]]
         trip_cols = [end_columns[np.array(ends_sparsity.get_col(), dtype=int)]]
@@ -218,20 +239,38 @@ class CollocationProblem:
         if np.any((np.diff(col) == 0) & (np.diff(row) == 0)):
             raise RuntimeError("overlapping Jacobian blocks")  # every row belongs to one block
         colind = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
-        values = ca.vertcat(j_ends, *j_parts)[order.tolist()]
-        self.residual = ca.Function("residual", [X, p], [R])
-        self._residual_values = NumericFunction(self.residual)
+        values = ca.vertcat(j_ends, j_intervals)[order.tolist()]
+        R_alone = rows(ends_r(z_ends, p), intervals_r(X, p))  # without the Jacobian's work
+        self._residual_values = NumericFunction(ca.Function("residual_values", [X, p], [R_alone]))
         self._jacobian_values = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
         self._csc_structure = (row, colind, (n, n))
         self.jacobian_nnz = len(row)
-        self._X, self._R, self._p = X, R, p
+        self._pieces = (intervals_r, end_columns, n_base)
         self._rootfinders = {}
         self._matrices, self._matrices_lock = {}, threading.Lock()
         self.build_time = time.perf_counter() - t0
 
-    def __getstate__(self) -> dict:  # copies and pickles: without the lock and the interpolation cache
+    @cached_property
+    def symbolic(self) -> tuple:
+        """(X, p, R): R(X; p) as one SX graph, the intervals' equations inlined and the ends' rows in scalar
+        form (built on first use, for what differentiates or embeds it: design, sensitivities, CasADi's
+        rootfinder).  Newton evaluates the mapped functions built above, with the same values."""
+        intervals_r, end_columns, n_base = self._pieces
+        ends_r = ends_function(self.model, self.mesh[0], self.mesh[-1])[1]
+        X, p = ca.SX.sym("X", self.n_unknowns), ca.SX.sym("p", self.model.parameters.size)
+        r_ends = ends_r(X[end_columns.tolist()], p)
+        return X, p, ca.vertcat(r_ends[:n_base], intervals_r(X, p), r_ends[n_base:])
+
+    @cached_property
+    def residual(self) -> ca.Function:
+        """R(X; p) as a CasADi Function of the SX graph :attr:`symbolic` (callable with SX, MX or numbers)."""
+        X, p, R = self.symbolic
+        return ca.Function("residual", [X, p], [R])
+
+    def __getstate__(self) -> dict:  # copies and pickles: without the lock, the interpolation cache, the SX graph
         state = dict(self.__dict__)
-        state.pop("_matrices_lock", None)
+        for lazy in ("_matrices_lock", "symbolic", "residual"):
+            state.pop(lazy, None)
         state["_matrices"] = {}
         return state
 
@@ -379,7 +418,7 @@ class CollocationProblem:
         no state between calls."""
         key = (tolerance, max_iterations)
         if key not in self._rootfinders:
-            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", {"x": self._X, "p": self._p, "g": self._R}, {
+            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", dict(zip(("x", "p", "g"), self.symbolic)), {
                 "abstol": tolerance, "max_iter": max_iterations, "error_on_fail": False,
             })
         return self._rootfinders[key]

@@ -45,16 +45,41 @@ class RuleArrays:
     I3: object
 
 
+def _read_only(value):
+    """``value`` with its numpy arrays (also inside tuples and :class:`RuleArrays`) made read-only: a memoised
+    result is shared by every caller."""
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif isinstance(value, tuple):
+        for item in value:
+            _read_only(item)
+    elif isinstance(value, RuleArrays):
+        _read_only((value.monomials, value.weights, value.mu, value.I3))
+    return value
+
+
 @dataclass(frozen=True)
 class CollisionRule:
-    """Directions (N, 3) in (t, τ, n) components and positive weights (N,)."""
+    """Directions (N, 3) in (t, τ, n) components and positive weights (N,).
+
+    A rule is immutable (its arrays are made read-only), so what is derived from it — the tangential rank and
+    projector, the padded rule arrays — is computed once per rule and kept with it: a sweep over vibration or
+    particle parameters re-uses one rule (:func:`granmodel.models.base.collision_rule`) at every point."""
 
     directions: np.ndarray
     weights: np.ndarray
 
     def __post_init__(self):
+        for name in ("directions", "weights"):  # the rule's own read-only copies
+            object.__setattr__(self, name, _read_only(np.array(getattr(self, name), float)))
         if self.directions.shape != (len(self.weights), 3):
             raise ValueError("directions must have shape (N, 3) matching weights")
+
+    def _memo(self, key, compute):
+        store = self.__dict__.setdefault("_derived", {})  # not a field: equality and repr ignore it
+        if key not in store:
+            store[key] = _read_only(compute())
+        return store[key]
 
     @property
     def size(self) -> int:
@@ -73,7 +98,11 @@ class CollisionRule:
         return out.sum(axis=0)
 
     def tangential_rank(self, tol: float = 1e-12) -> tuple[int, np.ndarray]:
-        """Rank and projector of span{(k_t, k_τ)}: directions in which the wall can push."""
+        """Rank and projector of span{(k_t, k_τ)}: directions in which the wall can push (computed once per
+        rule and ``tol``; the projector is read-only)."""
+        return self._memo(("tangential_rank", tol), lambda: self._tangential_rank(tol))
+
+    def _tangential_rank(self, tol: float) -> tuple[int, np.ndarray]:
         kt = self.directions[:, :2] * np.sqrt(self.weights)[:, None]
         m = kt.T @ kt
         vals, vecs = np.linalg.eigh(m)
@@ -82,7 +111,11 @@ class CollisionRule:
         return int(keep.sum()), proj
 
     def arrays(self) -> RuleArrays:
-        """The rule as :class:`RuleArrays`: monomials k_i k_j, a copy of the weights, μ and I_ilm."""
+        """The rule as :class:`RuleArrays`: monomials k_i k_j, the weights, μ and I_ilm (computed once per rule;
+        read-only)."""
+        return self._memo("arrays", self._arrays)
+
+    def _arrays(self) -> RuleArrays:
         K, W = self.directions, self.weights
         mono = np.stack([K[:, i] * K[:, j] for i, j in PAIRS], axis=1)
         I3 = self.moment(3)  # (i, l, m)
@@ -92,6 +125,9 @@ class CollisionRule:
         """Same rule with zero-weight nodes appended up to size n (fixed-size CasADi parameters)."""
         if n < self.size:
             raise ValueError(f"rule has {self.size} nodes, cannot pad to {n}")
+        return self._memo(("padded", n), lambda: self._padded(n))
+
+    def _padded(self, n: int) -> "CollisionRule":
         extra = n - self.size
         dirs = np.vstack([self.directions, np.tile([0.0, 0.0, 1.0], (extra, 1))])
         return CollisionRule(dirs, np.concatenate([self.weights, np.zeros(extra)]))

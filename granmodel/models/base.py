@@ -139,6 +139,10 @@ class Model(ABC):
     summary_outputs: ClassVar[tuple] = ()
     profile_outputs: ClassVar[tuple] = ()
     fast_method: ClassVar[str] = "casadi"  # warm-start Newton: CasADi 'fast_newton' or SuperLU 'chord'
+    # the ends' rows (boundary_residual) built as an MX graph, in which the wall's quadrature sums over its nodes
+    # are whole-vector operations, instead of a scalar SX graph: for ends dominated by those sums (the isotropic
+    # model's: 155 -> 29 us a residual and Jacobian); scalar-heavy ends gain nothing (the anisotropic model's)
+    vectorised_ends: ClassVar[bool] = False
 
     def __init__(self, closure, boundary_cls, n_nodes: int, structure: tuple = ()):
         self.closure, self.boundary_cls, self.n_nodes = closure, boundary_cls, n_nodes

@@ -37,7 +37,7 @@ import numpy as np
 
 from granmodel.boundaries import options as wall_options
 from granmodel.closures.base import ClosureSpec
-from granmodel.closures.tensor import as_sx
+from granmodel.closures.tensor import as_symbolic
 from granmodel.discretisation.collocation import NumericFunction
 from granmodel.discretisation.meshes import zeta_mesh
 from granmodel.errors import NotConvergedError
@@ -204,7 +204,7 @@ class AnisotropicFreeSurface(Model):
         beta, rule, proj = wall_symbols(P, self.n_nodes)
         w0 = ca.exp(Y["ln_w"])
         T0 = w0 * w0
-        Khat = as_sx(deviator_from_pairs(*[T0 * Y["a"][k] for k in range(5)]))
+        Khat = as_symbolic(deviator_from_pairs(*[T0 * Y["a"][k] for k in range(5)]))
         v = -ca.vertcat(Y["u"], 0.0)  # slip U − u(0)
         du = ca.vertcat(self._local(0.0, y0, lam0, self.local_parameters(p))[0], 0.0)
         wall = wall_options.wall_spec(self.structure, P)  # None: the thesis's rates; else exact (docs/walls.md)

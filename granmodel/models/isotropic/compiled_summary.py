@@ -164,7 +164,7 @@ class IsotropicCompiledSummary:
             if not abs(last) <= PEAK_STEP_TOLERANCE * (b - a):
                 return fallback()
             nu_max, beta_d = nu_star, z_star
-        u = np.asarray(m.base_function()(w0, pv)[0]).ravel()
+        u = m.base_values(w0, pv)["u"]
         return {
             "T_sqrt_base": w0, "T_sqrt_top": w_top, "T_base": w0 ** 2, "T_top": w_top ** 2,
             "nu_base": nu0, "nu_max": nu_max, "beta_d": beta_d, "beta": float(beta),

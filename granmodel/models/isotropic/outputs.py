@@ -62,9 +62,7 @@ class IsotropicOutputs(Outputs):
     def __init__(self, model, compiled, X, p, setup):
         super().__init__(model, compiled, X, p, setup)
         w0 = float(model.from_states(compiled.unpack(X)["nodes"][0])[0])
-        u, q0, M, F, D = model.base_function()(w0, p)
-        self.base = {"u": np.asarray(u).ravel(), "q0": float(q0), "M": np.asarray(M).ravel(),
-                     "F": np.asarray(F), "D": np.asarray(D)}
+        self.base = model.base_values(w0, p)
 
     @property
     def coordinate_top(self) -> float:
