@@ -293,8 +293,9 @@ def secant_prediction(value, previous: Solution | None, previous_value, before: 
 
 
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
-                        solver: NewtonSolver, depth: int = 0, predicted: Discrete | None = None) -> Solution:
-    target = _start_discretisation(problem.replace(path, value), previous)
+                        solver: NewtonSolver, depth: int = 0, predicted: Discrete | None = None,
+                        validated: Problem | None = None) -> Solution:
+    target = _start_discretisation(problem.replace(path, value) if validated is None else validated, previous)
     sol = Simulation(target, solver).solve(warm_start=previous, predicted=predicted)
     if sol.converged or previous is None or depth >= 4 or not isinstance(value, (int, float)):
         return sol
@@ -342,12 +343,14 @@ def validate_values(problem: Problem, path: str, values) -> list:
 
 
 def solve_point(problem: Problem, path: str, value, previous: Solution | None, previous_value,
-                solver: NewtonSolver, predicted: Discrete | None = None) -> Solution:
-    """One sweep point (warm start, step halving; ``predicted``: a first guess, :func:`secant_prediction`);
+                solver: NewtonSolver, predicted: Discrete | None = None, validated: Problem | None = None) -> Solution:
+    """One sweep point (warm start, step halving; ``predicted``: a first guess, :func:`secant_prediction`;
+    ``validated``: ``problem.replace(path, value)`` if the caller has it already, from :func:`validate_values`);
     a solve that raises one of :data:`POINT_ERRORS` gives :meth:`Solution.failed` with the reason instead."""
     t0 = time.perf_counter()
     try:
-        return _solve_with_halving(problem, path, value, previous, previous_value, solver, predicted=predicted)
+        return _solve_with_halving(problem, path, value, previous, previous_value, solver, predicted=predicted,
+                                   validated=validated)
     except POINT_ERRORS as exc:
         target = problem.replace(path, value)
         return Solution.failed(target, _model_name(target), exc, time.perf_counter() - t0)
@@ -368,14 +371,14 @@ def sweep(problem: Problem, path: str, values, progress: bool = True, solver: Ne
     why).  Ctrl-C (KeyboardInterrupt) returns the points finished so far with ``interrupted = True``.
     """
     values = list(values)
-    validate_values(problem, path, values)
+    problems = validate_values(problem, path, values)
     result = SweepResult(path, values, problem=problem)
     previous, previous_value, before, before_value = None, None, None, None
     solver = sweep_solver(problem) if solver is None else solver
     try:
-        for value in tqdm(values, desc=path, disable=not progress, leave=False):
+        for value, validated in tqdm(list(zip(values, problems)), desc=path, disable=not progress, leave=False):
             guess = secant_prediction(value, previous, previous_value, before, before_value)
-            sol = solve_point(problem, path, value, previous, previous_value, solver, guess)
+            sol = solve_point(problem, path, value, previous, previous_value, solver, guess, validated)
             result.solutions.append(sol)
             if sol.converged and sol.state is not None:
                 before, before_value, previous, previous_value = previous, previous_value, sol, value

@@ -45,6 +45,8 @@ from granmodel.models.isotropic.compiled_summary import IsotropicCompiledSummary
 from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, IsotropicOutputs
 
 BASE_OUTPUTS = ("u", "q0", "M", "F", "D")  # base_function's outputs, in order
+GUESS_POINTS = 101  # the cold guess's dissipation integral (x = 1 − s², s uniform); 401 gave the same iterations
+GUESS_XTOL = 1e-4  # its base temperature's tolerance in ln w, far below the isothermal guess's own error
 LOGIT_NEWTON_STEPS = 3  # after the bisection of logit_from_pressure
 
 
@@ -267,7 +269,7 @@ class IsotropicFreeSurface(Model):
         m_t = sim.problem.bed.mass_holdup if mass_holdup is None else mass_holdup
         e = sim.problem.particles.restitution
         p = sim.parameters_with(m_t=m_t)
-        xs = 1.0 - np.linspace(0.0, 1.0, 401) ** 2  # fine near the free surface
+        xs = 1.0 - np.linspace(0.0, 1.0, GUESS_POINTS) ** 2  # fine near the free surface
         xs = xs[::-1]
 
         def mismatches(logws):  # log supply − log dissipation at each base temperature, in one vectorised pass
@@ -282,7 +284,8 @@ class IsotropicFreeSurface(Model):
         grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
         vals = mismatches(grid)
         sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
-        logw = brentq(mismatch, grid[sign[0]], grid[sign[0] + 1]) if len(sign) else grid[np.argmin(np.abs(vals))]
+        logw = (brentq(mismatch, grid[sign[0]], grid[sign[0] + 1], xtol=GUESS_XTOL) if len(sign)
+                else grid[np.argmin(np.abs(vals))])
         w = np.exp(logw)
         rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t, e)
         q_of_x = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(xs))])
