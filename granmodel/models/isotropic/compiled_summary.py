@@ -105,7 +105,8 @@ class IsotropicCompiledSummary:
     """The summary of :class:`IsotropicOutputs` for any solution X on one compiled mesh (module docstring)."""
 
     def __init__(self, model, compiled, point: ca.Function, height: ca.Function, peak: ca.Function):
-        self.model, self.compiled, self._peak = model, compiled, peak
+        self.model, self.compiled = model, compiled
+        self._peak = NumericFunction(peak)  # numbers in and out without DM conversions: 0.155 -> 0.081 ms a call
         mesh = np.asarray(compiled.mesh, float)
         self.mesh = mesh
         g, wgl = HEIGHT_RULE
@@ -159,8 +160,8 @@ class IsotropicCompiledSummary:
             a, b = float(self.mesh[i]), float(self.mesh[i + 1])
             Yi = X[self._interval_states[i]].ravel()
             Ai = X[self._interval_algebraic[i]].ravel()
-            x_star, nu_star, z_star, last = (float(v) for v in self._peak(Yi, Ai, a, b, lo, hi, m_t, e,
-                                                                           cumulative[i], h_top))
+            x_star, nu_star, z_star, last = (float(v[0]) for v in self._peak(Yi, Ai, a, b, lo, hi, m_t, e,
+                                                                              cumulative[i], h_top))
             if not abs(last) <= PEAK_STEP_TOLERANCE * (b - a):
                 return fallback()
             nu_max, beta_d = nu_star, z_star
