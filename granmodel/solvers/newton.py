@@ -47,7 +47,9 @@ def _residual(problem, x, p) -> np.ndarray:
 
 
 def _norm(r: np.ndarray) -> float:
-    return float(np.max(np.abs(r))) if np.all(np.isfinite(r)) else np.inf
+    """‖r‖∞, or inf if any entry is not finite (the max propagates a NaN: one pass over r, not three)."""
+    norm = float(np.max(np.abs(r)))
+    return norm if np.isfinite(norm) else np.inf
 
 
 class NewtonSolver:
