@@ -11,6 +11,7 @@ import pytest
 
 from granmodel import Problem, Simulation
 from granmodel.discretisation.collocation import CollocationProblem
+from granmodel.models.isotropic.model import BASE_OUTPUTS
 
 BASE = {
     "particles": {"restitution": 0.9}, "bed": {"mass_holdup": 5},
@@ -68,7 +69,7 @@ def test_the_base_values_are_the_symbolic_base_function():
     sim = Simulation(Problem.model_validate({**BASE, "closure": "isotropic"}))
     for w0 in (0.3, 1.7, 6.0):
         values = sim.model.base_values(w0, sim.p)
-        for name, expected in zip(("u", "q0", "M", "F", "D"), sim.model.base_function()(w0, sim.p)):
+        for name, expected in zip(BASE_OUTPUTS, sim.model.base_function()(w0, sim.p)):
             expected = np.asarray(expected)
             got = np.asarray(values[name]).reshape(expected.shape)
             np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-15 * max(1.0, np.abs(expected).max()))

@@ -17,15 +17,21 @@ every interval: the mesh position and length are its inputs) and the two ends' r
 R and the Jacobian's nonzeros are these functions on every interval's unknowns, scattered into the global
 CSC pattern.  The interval's graph has its common subexpressions merged (``ca.cse``: 24 % fewer
 instructions for the whole anisotropic residual, bit-identical values) before it is inlined; the ends'
-graph (the wall's quadrature) is not: merging it costs 0.1–0.3 s a build for a few µs a residual.
-CasADi's AD of the whole residual graph gives the same pattern and values (tests/test_collocation.py) in
-3–5× the build time.
+graph (the wall's quadrature) is not when it is SX: merging it costs 0.1–0.3 s a build for a few µs a residual.
+What Newton evaluates is an MX Function calling two pieces: the intervals' rows as one SX graph (the
+interval's inlined N times, the mesh positions constants: twice as fast as a map over the intervals) and
+the ends' rows, built as an MX graph for a model that declares ``vectorised_ends`` (the wall's quadrature
+sums as whole-vector operations; merged by ``ca.cse``, which is cheap there), else as SX.  The whole
+residual as one SX graph (:attr:`CollocationProblem.symbolic`), for what differentiates or embeds it, is
+built on first use.  CasADi's AD of that graph gives the same pattern and values as the assembled
+Jacobian (tests/test_collocation.py) in 3–5× the build time.
 """
 from __future__ import annotations
 
 import threading
 import time
 from functools import cached_property
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -89,6 +95,34 @@ class NumericFunction:
         return result
 
 
+class IntervalRows(NamedTuple):
+    """One mesh interval's rows (:func:`interval_function`): (r, the Jacobian's nonzeros) and r alone, as
+    Functions of (z, x_i, h, p), and the Jacobian's sparsity."""
+
+    function: ca.Function
+    residual: ca.Function
+    sparsity: ca.Sparsity
+
+
+class SymbolicResidual(NamedTuple):
+    """R(X; p) as one SX graph (:attr:`CollocationProblem.symbolic`): the symbols X and p, and R."""
+
+    X: ca.SX
+    p: ca.SX
+    R: ca.SX
+
+
+class EndRows(NamedTuple):
+    """The two ends' rows (:func:`ends_function`): (r, the Jacobian's nonzeros) and r alone, as Functions of
+    (z, p), the Jacobian's sparsity, and the row counts of the model's named base and top blocks."""
+
+    function: ca.Function
+    residual: ca.Function
+    sparsity: ca.Sparsity
+    base_sizes: dict
+    top_sizes: dict
+
+
 def legendre_tableau(degree: int):
     """Collocation points τ_1..τ_d, derivative matrix C[k, j] = ℓ_k'(τ_j) and end weights ℓ_k(1)."""
     tau = np.append(0.0, ca.collocation_points(degree, "legendre"))
@@ -105,11 +139,11 @@ def legendre_tableau(degree: int):
     return tau, C, D
 
 
-def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray):
-    """One mesh interval's equations and their Jacobian, (Function, its residual alone, Jacobian sparsity).
+def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray) -> IntervalRows:
+    """One mesh interval's equations and their Jacobian (:class:`IntervalRows`).
 
-    The Function maps (z, x_i, h, p) to (r, the Jacobian's nonzeros dr/dz in CSC order), the second to r: z = (y_i, (y_ij,
-    a_ij)_{j=1..d}, y_{i+1}) the interval's unknowns, in the order they sit in X, x_i its start, h its
+    The function maps (z, x_i, h, p) to (r, the Jacobian's nonzeros dr/dz in CSC order), the residual to r:
+    z = (y_i, (y_ij, a_ij)_{j=1..d}, y_{i+1}) the interval's unknowns, in the order they sit in X, x_i its start, h its
     length; r = ((C·y)_j − h f(x_ij, y_ij, a_ij, p), g(x_ij, y_ij, a_ij, p))_{j=1..d}, then continuity
     y_{i+1} − Σ_k D_k y_ik, with x_ij = x_i + h τ_j.  Every interval shares it, so the Jacobian is
     differentiated once on a graph of one interval rather than on the whole mesh's."""
@@ -132,17 +166,18 @@ def interval_function(model, tau: np.ndarray, C: np.ndarray, D: np.ndarray):
     J = ca.jacobian(r, z)
     r, nonzeros = ca.cse([r, ca.vertcat(*J.nonzeros())])  # common subexpressions merged once
     inputs = [z, start, h, p]
-    return ca.Function("interval", inputs, [r, nonzeros]), ca.Function("interval_r", inputs, [r]), J.sparsity()
+    return IntervalRows(ca.Function("interval", inputs, [r, nonzeros]), ca.Function("interval_r", inputs, [r]),
+                        J.sparsity())
 
 
-def ends_function(model, x_base: float, x_top: float, symbols=ca.SX):
-    """The rows at the two ends, (Function, its residual alone, Jacobian sparsity, base block sizes, top block sizes).
+def ends_function(model, x_base: float, x_top: float, symbols=ca.SX, sparsity: ca.Sparsity | None = None) -> EndRows:
+    """The rows at the two ends (:class:`EndRows`).
 
     ``symbols``: ca.SX (scalar graph) or ca.MX (the wall's quadrature sums as whole-vector operations:
     :attr:`granmodel.models.base.Model.vectorised_ends`).  Both give the same Jacobian sparsity — the MX
-    Jacobian is projected onto the SX one, whose pattern is exact — and the same values.
+    Jacobian is projected onto ``sparsity``, the SX build's, whose pattern is exact — and the same values.
 
-    The Function maps (z, p) to (r, the Jacobian's nonzeros dr/dz in CSC order): z = (y(x_0), a_base,
+    The function maps (z, p) to (r, the Jacobian's nonzeros dr/dz in CSC order): z = (y(x_0), a_base,
     y(x_N), a_top) — the end algebraics (empty for a model without them) — and r = (g at the base, the
     model's named base blocks, g at the top, its named top blocks), in the order the blocks are returned by
     ``boundary_residual``."""
@@ -164,10 +199,10 @@ def ends_function(model, x_base: float, x_top: float, symbols=ca.SX):
     sizes = [{name: int(block.shape[0]) for name, block in blocks.items()} for blocks in (base, top)]
     if symbols is ca.SX:
         sparsity, nonzeros = J.sparsity(), ca.vertcat(*J.nonzeros())
-    else:
-        sparsity = ends_function(model, x_base, x_top)[2]  # the exact pattern (MX's may hold structural zeros)
-        r, nonzeros = ca.cse([r, ca.project(J, sparsity).nz[:]])  # the model builds the quadrature's sums twice
-    return ca.Function("ends", [z, p], [r, nonzeros]), ca.Function("ends_r", [z, p], [r]), sparsity, *sizes
+    else:  # the exact pattern (MX's may hold structural zeros); the model builds the quadrature's sums twice
+        sparsity = ends_function(model, x_base, x_top).sparsity if sparsity is None else sparsity
+        r, nonzeros = ca.cse([r, ca.project(J, sparsity).nz[:]])
+    return EndRows(ca.Function("ends", [z, p], [r, nonzeros]), ca.Function("ends_r", [z, p], [r]), sparsity, *sizes)
 
 
 class CollocationProblem:
@@ -184,9 +219,11 @@ class CollocationProblem:
         self.fast_method = model.fast_method
         self.tau, C, D = legendre_tableau(degree)
         ns, na, N = self.n_states, self.n_algebraic, n_intervals
-        interval, interval_r, interval_sparsity = interval_function(model, self.tau, C, D)
-        ends, ends_r, ends_sparsity, base, top = ends_function(model, self.mesh[0], self.mesh[-1],
-                                                       ca.MX if model.vectorised_ends else ca.SX)
+        interval = interval_function(model, self.tau, C, D)
+        scalar_ends = ends_function(model, self.mesh[0], self.mesh[-1])  # the exact pattern; the symbolic graph's
+        ends = (ends_function(model, self.mesh[0], self.mesh[-1], ca.MX, scalar_ends.sparsity)
+                if model.vectorised_ends else scalar_ends)
+        base, top = ends.base_sizes, ends.top_sizes
         self.n_unknowns = n = N * self._stride + ns + 2 * nb
         pos = self.positions
         # each interval's unknowns z = (y_i, (y_ij, a_ij)_j, y_{i+1}) and rows (its d(ns + na) + ns equations)
@@ -198,7 +235,7 @@ class CollocationProblem:
         rows_per_interval = degree * (ns + na) + ns
         interval_rows = n_base + rows_per_interval * np.arange(N)[:, None] + np.arange(rows_per_interval)[None, :]
         end_rows = np.concatenate([np.arange(n_base), n_base + N * rows_per_interval
-                                   + np.arange(ends.size1_out(0) - n_base)])
+                                   + np.arange(ends.function.size1_out(0) - n_base)])
         if end_rows[-1] + 1 != n:
             raise RuntimeError(f"{end_rows[-1] + 1} equations for {n} unknowns")
         rows = {}
@@ -212,25 +249,22 @@ class CollocationProblem:
         # twice as fast as a map over the intervals); the ends' rows are called from an MX graph, so that
         # vectorised (MX) ends are evaluated as such.
         Xs, ps = ca.SX.sym("X", n), ca.SX.sym("p", model.parameters.size)
-        inlined = [interval(Xs[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i], ps)
-                   for i in range(N)]
+        inlined = [interval.function(Xs[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i],
+                                     ps) for i in range(N)]
         inputs = [Xs, ps]
         intervals = ca.Function("intervals", inputs, [ca.vertcat(*[r for r, _ in inlined]),
                                                       ca.vertcat(*[j for _, j in inlined])])
         intervals_r = ca.Function("intervals_r", inputs, [ca.vertcat(*[r for r, _ in inlined])])
         X, p = ca.MX.sym("X", n), ca.MX.sym("p", model.parameters.size)
         z_ends = X[end_columns.tolist()]
-
-        def rows(r_ends, r_intervals):  # R in row order: the base's rows, the intervals', the top's
-            return ca.vertcat(r_ends[:n_base], r_intervals, r_ends[n_base:])
-
-        r_ends, j_ends = ends(z_ends, p)
+        self._n_base = n_base
+        r_ends, j_ends = ends.function(z_ends, p)
         r_intervals, j_intervals = intervals(X, p)
-        R = rows(r_ends, r_intervals)
+        R = self._in_row_order(r_ends, r_intervals)
         # the Jacobian's pattern from the blocks' (row, column) triplets; its nonzeros in CSC order
-        trip_rows = [end_rows[np.array(ends_sparsity.row(), dtype=int)]]
-        trip_cols = [end_columns[np.array(ends_sparsity.get_col(), dtype=int)]]
-        r_loc, c_loc = np.array(interval_sparsity.row()), np.array(interval_sparsity.get_col())
+        trip_rows = [end_rows[np.array(ends.sparsity.row(), dtype=int)]]
+        trip_cols = [end_columns[np.array(ends.sparsity.get_col(), dtype=int)]]
+        r_loc, c_loc = np.array(interval.sparsity.row()), np.array(interval.sparsity.get_col())
         trip_rows.append(interval_rows[:, r_loc].ravel())
         trip_cols.append(interval_columns[:, c_loc].ravel())
         trip_rows, trip_cols = np.concatenate(trip_rows), np.concatenate(trip_cols)
@@ -240,32 +274,34 @@ class CollocationProblem:
             raise RuntimeError("overlapping Jacobian blocks")  # every row belongs to one block
         colind = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
         values = ca.vertcat(j_ends, j_intervals)[order.tolist()]
-        R_alone = rows(ends_r(z_ends, p), intervals_r(X, p))  # without the Jacobian's work
+        R_alone = self._in_row_order(ends.residual(z_ends, p), intervals_r(X, p))  # without the Jacobian's work
         self._residual_values = NumericFunction(ca.Function("residual_values", [X, p], [R_alone]))
         self._jacobian_values = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
         self._csc_structure = (row, colind, (n, n))
         self.jacobian_nnz = len(row)
-        self._pieces = (intervals_r, end_columns, n_base)
+        self._pieces = (intervals_r, scalar_ends.residual, end_columns)
         self._rootfinders = {}
         self._matrices, self._matrices_lock = {}, threading.Lock()
         self.build_time = time.perf_counter() - t0
 
+    def _in_row_order(self, r_ends, r_intervals):
+        """R from the ends' rows and the intervals': the base's rows, the intervals', the top's."""
+        return ca.vertcat(r_ends[:self._n_base], r_intervals, r_ends[self._n_base:])
+
     @cached_property
-    def symbolic(self) -> tuple:
-        """(X, p, R): R(X; p) as one SX graph, the intervals' equations inlined and the ends' rows in scalar
+    def symbolic(self) -> SymbolicResidual:
+        """R(X; p) as one SX graph (:class:`SymbolicResidual`), the intervals' equations inlined and the ends' rows in scalar
         form (built on first use, for what differentiates or embeds it: design, sensitivities, CasADi's
         rootfinder).  Newton evaluates the mapped functions built above, with the same values."""
-        intervals_r, end_columns, n_base = self._pieces
-        ends_r = ends_function(self.model, self.mesh[0], self.mesh[-1])[1]
+        intervals_r, ends_r, end_columns = self._pieces
         X, p = ca.SX.sym("X", self.n_unknowns), ca.SX.sym("p", self.model.parameters.size)
-        r_ends = ends_r(X[end_columns.tolist()], p)
-        return X, p, ca.vertcat(r_ends[:n_base], intervals_r(X, p), r_ends[n_base:])
+        return SymbolicResidual(X, p, self._in_row_order(ends_r(X[end_columns.tolist()], p), intervals_r(X, p)))
 
     @cached_property
     def residual(self) -> ca.Function:
         """R(X; p) as a CasADi Function of the SX graph :attr:`symbolic` (callable with SX, MX or numbers)."""
-        X, p, R = self.symbolic
-        return ca.Function("residual", [X, p], [R])
+        sym = self.symbolic
+        return ca.Function("residual", [sym.X, sym.p], [sym.R])
 
     def __getstate__(self) -> dict:  # copies and pickles: without the lock, the interpolation cache, the SX graph
         state = dict(self.__dict__)
@@ -418,7 +454,7 @@ class CollocationProblem:
         no state between calls."""
         key = (tolerance, max_iterations)
         if key not in self._rootfinders:
-            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", dict(zip(("x", "p", "g"), self.symbolic)), {
+            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", {"x": self.symbolic.X, "p": self.symbolic.p, "g": self.symbolic.R}, {
                 "abstol": tolerance, "max_iter": max_iterations, "error_on_fail": False,
             })
         return self._rootfinders[key]

@@ -160,8 +160,10 @@ class IsotropicFreeSurface(Model):
         MX build without DM conversions (p holds the wall's rule): ~0.03 ms a call instead of ~0.5 ms."""
         if "base_values" not in self._functions:
             self._functions["base_values"] = NumericFunction(self.base_function(ca.MX))
-        u, q0, M, F, D = self._functions["base_values"](w0, p)
-        return {"u": u, "q0": float(q0[0]), "M": M, "F": F.reshape(3, 3, order="F"), "D": D.reshape(3, 3, order="F")}
+        values = dict(zip(BASE_OUTPUTS, self._functions["base_values"](w0, p)))  # flat, column-major
+        values["q0"] = float(values["q0"][0])
+        values["F"], values["D"] = (values[k].reshape(3, 3, order="F") for k in ("F", "D"))
+        return values
 
     def __init__(self, closure, boundary_cls, n_nodes: int, structure: tuple = ()):
         super().__init__(closure, boundary_cls, n_nodes, structure)

@@ -184,6 +184,11 @@ class ShearedIsotropic(IsotropicFreeSurface):
                                                           [b[k] for k in ("u", "q0", "M", "F", "D", "du")])
         return self._functions["sheared_base"]
 
+    def base_values(self, w0, p):
+        """Not defined here: the floor state depends on y(0) and λ(0), not on w(0) alone (:meth:`base_function`)."""
+        raise NotImplementedError("sheared_isotropic's floor state is a function of (y(0), λ(0), p): "
+                                  "use base_function()(y0, lam0, p)")
+
     def boundary_residual(self, y0, y1, p, a0=None, a1=None):
         """Floor: ½ q(0) = M·v + F_ii − D_ii (3.3) as Q(0) − q(0)/w(0), and Π(M_t − S_nt, M_τ − S_nτ)/m_t
         (directions the wall cannot push: u = 0 there); top: q(1) = 0 (5.20)."""
