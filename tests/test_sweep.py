@@ -42,12 +42,12 @@ def _oblique() -> Problem:
     return _driven().replace("vibration.theta_deg", 54.74)
 
 
-def test_the_secant_predictor_saves_iterations_and_changes_no_result(monkeypatch):
+def test_the_predictor_saves_iterations_and_changes_no_result(monkeypatch):
     import granmodel.studies.sweep as sweeps
 
     thetas = list(np.linspace(10.0, 80.0, 12))
     with_prediction = sweep(_oblique(), "vibration.theta_deg", thetas, progress=False)
-    monkeypatch.setattr(sweeps, "secant_prediction", lambda *args: None)
+    monkeypatch.setattr(sweeps, "prediction", lambda *args: None)
     without = sweep(_oblique(), "vibration.theta_deg", thetas, progress=False)
     assert with_prediction.complete and without.complete
     for a, b in zip(with_prediction.solutions, without.solutions):
@@ -55,6 +55,37 @@ def test_the_secant_predictor_saves_iterations_and_changes_no_result(monkeypatch
             assert abs(a.summary[key] - b.summary[key]) <= 1e-8 * max(abs(b.summary[key]), 1.0), key
     iterations = [sum(s.solver.iterations for s in r.solutions) for r in (with_prediction, without)]
     assert iterations[0] < iterations[1], iterations
+
+
+def test_the_predictor_extrapolates_the_last_points_on_the_same_discretisation():
+    """prediction(): exact for unknowns quadratic in the swept value through three points, linear through two;
+    a point on another mesh ends the run it extrapolates from; repeated values or one point give None."""
+    from types import SimpleNamespace
+
+    from granmodel.solution import Discrete
+    from granmodel.studies.sweep import Chain, prediction
+
+    mesh, other = np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 9)
+    a, b, c = np.arange(4.0), np.linspace(1.0, 2.0, 4), np.array([0.5, -1.0, 2.0, 0.0])
+
+    def point(v, on=mesh):
+        return SimpleNamespace(discrete=Discrete("isotropic", on, a + b * v + c * v * v, {}))
+
+    chain = Chain()
+    assert prediction(2.0, chain) is None
+    chain.add(0.0, point(0.0))
+    assert prediction(2.0, chain) is None  # one point: nothing to extrapolate
+    chain.add(0.5, point(0.5))
+    linear = a + b * 2.0 + c * (0.5 * 2.0)  # the secant through v = 0 and 0.5 of the quadratic
+    np.testing.assert_allclose(prediction(2.0, chain).unknowns, linear, rtol=1e-13)
+    chain.add(1.25, point(1.25))
+    np.testing.assert_allclose(prediction(2.0, chain).unknowns, a + b * 2.0 + c * 4.0, rtol=1e-12)
+    chain.add(1.5, point(1.5, other))  # a refined mesh: only it is on its mesh
+    assert prediction(2.0, chain) is None
+    repeated = Chain(point(1.0), 1.0)
+    repeated.add(1.0, point(1.0))
+    assert prediction(2.0, repeated) is None
+    assert len(chain.points) == 3 and chain.previous[1] == 1.5
 
 
 def test_a_bad_prediction_falls_back_to_the_warm_start_and_one_on_another_mesh_is_ignored():

@@ -274,22 +274,55 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
     return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
 
 
-def secant_prediction(value, previous: Solution | None, previous_value, before: Solution | None,
-                      before_value) -> Discrete | None:
-    """The unknowns at ``value`` extrapolated linearly from the chain's last two converged points
-    (natural-parameter continuation's secant predictor), or None: no two points, a value that is not a
-    number, or points on different meshes or builds.  Only a first guess: the solve judges it on its
-    residual and falls back to ``previous``'s unknowns (:meth:`Simulation.solve`), so a poor prediction
-    costs iterations, never accuracy."""
-    if previous is None or before is None or not all(_is_number(v) for v in (value, previous_value, before_value)):
+PREDICTOR_POINTS = 3  # the predictor's polynomial goes through up to this many last points: quadratic (the
+#                      secant through two: 15 % more residual evaluations on the isotropic θ sweep, 7 % anisotropic)
+
+
+class Chain:
+    """The last converged points of a sweep's warm-start chain, (value, solution), most recent last: at most
+    :data:`PREDICTOR_POINTS`, what :func:`prediction` extrapolates from."""
+
+    def __init__(self, start: Solution | None = None, start_value=None):
+        self.points: list = [] if start is None else [(start_value, start)]
+
+    def add(self, value, solution: Solution) -> None:
+        """Append a converged point (the oldest beyond PREDICTOR_POINTS is dropped)."""
+        self.points = (self.points + [(value, solution)])[-PREDICTOR_POINTS:]
+
+    @property
+    def previous(self) -> tuple:
+        """(solution, value) of the most recent point, or (None, None)."""
+        return (self.points[-1][1], self.points[-1][0]) if self.points else (None, None)
+
+
+def prediction(value, chain: Chain) -> Discrete | None:
+    """The unknowns at ``value`` extrapolated from the chain's last converged points (natural-parameter
+    continuation's predictor): the Lagrange polynomial through those of the most recent point's model,
+    build structure and mesh — up to :data:`PREDICTOR_POINTS` (a quadratic; two: the secant) — or None: fewer
+    than two, a value that is not a number, or two points at one value.  Only a first guess: the solve judges
+    it on its residual and falls back to the previous point's unknowns (:meth:`Simulation.solve`), so a poor
+    prediction costs iterations, never accuracy."""
+    if not _is_number(value) or not chain.points:
         return None
-    a, b = before.discrete, previous.discrete
-    if a is None or b is None or a.model != b.model or a.structure != b.structure \
-            or len(a.unknowns) != len(b.unknowns) or not np.array_equal(a.mesh, b.mesh) \
-            or previous_value == before_value:
+    last = chain.points[-1][1].discrete
+    if last is None:
         return None
-    t = (float(value) - float(previous_value)) / (float(previous_value) - float(before_value))
-    return Discrete(b.model, b.mesh, b.unknowns + t * (b.unknowns - a.unknowns), dict(b.structure))
+    points = []
+    for v, sol in reversed(chain.points):  # back from the most recent while the points share its discretisation
+        d = sol.discrete
+        if not _is_number(v) or d is None or d.model != last.model or d.structure != last.structure \
+                or len(d.unknowns) != len(last.unknowns) or not np.array_equal(d.mesh, last.mesh):
+            break
+        points.append((float(v), d.unknowns))
+    xs = [x for x, _ in points]
+    if len(points) < 2 or len(set(xs)) < len(xs):
+        return None
+    x = float(value)
+    unknowns = np.zeros_like(last.unknowns)
+    for k, (xk, uk) in enumerate(points):
+        weight = np.prod([(x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k])
+        unknowns = unknowns + weight * uk
+    return Discrete(last.model, last.mesh, unknowns, dict(last.structure))
 
 
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
@@ -344,7 +377,7 @@ def validate_values(problem: Problem, path: str, values) -> list:
 
 def solve_point(problem: Problem, path: str, value, previous: Solution | None, previous_value,
                 solver: NewtonSolver, predicted: Discrete | None = None, validated: Problem | None = None) -> Solution:
-    """One sweep point (warm start, step halving; ``predicted``: a first guess, :func:`secant_prediction`;
+    """One sweep point (warm start, step halving; ``predicted``: a first guess, :func:`prediction`;
     ``validated``: ``problem.replace(path, value)`` if the caller has it already, from :func:`validate_values`);
     a solve that raises one of :data:`POINT_ERRORS` gives :meth:`Solution.failed` with the reason instead."""
     t0 = time.perf_counter()
@@ -373,15 +406,16 @@ def sweep(problem: Problem, path: str, values, progress: bool = True, solver: Ne
     values = list(values)
     problems = validate_values(problem, path, values)
     result = SweepResult(path, values, problem=problem)
-    previous, previous_value, before, before_value = None, None, None, None
+    chain = Chain()
     solver = sweep_solver(problem) if solver is None else solver
     try:
         for value, validated in tqdm(list(zip(values, problems)), desc=path, disable=not progress, leave=False):
-            guess = secant_prediction(value, previous, previous_value, before, before_value)
-            sol = solve_point(problem, path, value, previous, previous_value, solver, guess, validated)
+            previous, previous_value = chain.previous
+            sol = solve_point(problem, path, value, previous, previous_value, solver, prediction(value, chain),
+                              validated)
             result.solutions.append(sol)
             if sol.converged and sol.state is not None:
-                before, before_value, previous, previous_value = previous, previous_value, sol, value
+                chain.add(value, sol)
             elif stop_on_error and sol.summary.get("state") == "failed":
                 result.stopped = f"stopped at {path} = {value!r}: {sol.solver.message}"
                 break
@@ -545,13 +579,13 @@ def solve_row(row_problem: Problem, path: str, values: list, start: Solution | N
     first value is ``start``'s own and is not solved again.  ``detach``: return picklable solutions
     (:meth:`Solution.detached`) for another process."""
     solver = sweep_solver(row_problem)
-    out, previous, previous_value, before, before_value = [], start, start_value, None, None
+    out, chain = [], Chain(start, start_value)
     for value in values:
-        guess = secant_prediction(value, previous, previous_value, before, before_value)
-        sol = solve_point(row_problem, path, value, previous, previous_value, solver, guess)
+        previous, previous_value = chain.previous
+        sol = solve_point(row_problem, path, value, previous, previous_value, solver, prediction(value, chain))
         out.append(sol.detached() if detach else sol)
         if sol.converged and sol.state is not None:
-            before, before_value, previous, previous_value = previous, previous_value, sol, value
+            chain.add(value, sol)
     return out
 
 
