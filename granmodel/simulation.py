@@ -124,7 +124,7 @@ class Simulation:
                 result = self.newton(x0)
         if result is None or not result.converged:
             result = self._cold_solve()
-        sol = self._package(result, t0, warm_start)
+        sol = self._package(result, t0, warm_start, predicted)
         opts = self.problem.solver
         if sol.converged and opts.error_estimate and sol.solver.error_estimate > opts.target_error \
                 and opts.mesh_intervals < opts.max_mesh_intervals:
@@ -222,7 +222,8 @@ class Simulation:
     def _declared(self) -> tuple:
         return self.model.summary_outputs, self.model.profile_outputs
 
-    def _package(self, result: NewtonResult, t0: float, warm_start: Solution | None = None) -> Solution:
+    def _package(self, result: NewtonResult, t0: float, warm_start: Solution | None = None,
+                 predicted: Discrete | None = None) -> Solution:
         if result.x is None:
             return self._no_solution(result, t0)
         X = result.x.copy()
@@ -243,7 +244,7 @@ class Simulation:
                          "a direction; the slip there is reported as 0")
         half = None
         if result.converged and self.problem.solver.error_estimate:
-            report.error_estimate, half = self._error_estimate(out, summary, warm_start)
+            report.error_estimate, half = self._error_estimate(out, summary, warm_start, predicted)
         summary["converged"] = report.converged
         summary["state"] = "thermalized"
         report.wall_time_s = time.perf_counter() - t0
@@ -262,21 +263,25 @@ class Simulation:
         return Solution(self.problem, self.model_cls.name, summary, report, [f"not converged: {result.message}"],
                         profiles={}, identities={}, outputs_declared=self._declared())
 
-    def _error_estimate(self, out, summary: dict, warm_start: Solution | None = None) -> tuple:
+    def _error_estimate(self, out, summary: dict, warm_start: Solution | None = None,
+                        predicted: Discrete | None = None) -> tuple:
         """(the model's error measure between this solution and the solve on half the intervals, that
         solve as a :class:`~granmodel.solution.HalfMesh`, or (inf, None) if it does not converge).
 
-        The half-mesh Newton starts from ``warm_start``'s half-mesh solution moved by the change of the
-        packed solution (in a sweep its neighbour's: the packed fine solution is as far from the half-mesh
-        solution as the two discretisations differ, which the neighbour's offset cancels), and if that
-        does not converge, from the packed solution itself.  Either way the half-mesh solution is Newton's
-        to the same tolerance, so the estimate does not depend on the start."""
+        The half-mesh Newton starts from the packed solution plus a half-mesh offset: ``predicted``'s (a
+        sweep's offsets extrapolated from its last points), else ``warm_start``'s (the neighbour's: the packed
+        fine solution is as far from the half-mesh solution as the two discretisations differ, which the
+        neighbour's offset cancels), and if that does not converge, from the packed solution itself.  Either
+        way the half-mesh solution is Newton's to the same tolerance, so the estimate does not depend on the
+        start."""
         model, coarse = self.coarse()
         packed = out.pack_onto(coarse)
         res = None
         d = None if warm_start is None else warm_start.discrete
-        if self._same_build(d) and d.half is not None and self._fits(d.half.offset, d.half.mesh, coarse):
-            res = self.newton(packed + d.half.offset, compiled=coarse)
+        for start in (predicted, d):
+            if (res is None or not res.converged) and self._same_build(start) and start.half is not None \
+                    and self._fits(start.half.offset, start.half.mesh, coarse):
+                res = self.newton(packed + start.half.offset, compiled=coarse)
         if res is None or not res.converged:
             res = self.newton(packed, compiled=coarse)
         if not res.converged:

@@ -87,6 +87,22 @@ def test_the_predictor_extrapolates_the_last_points_on_the_same_discretisation()
     assert prediction(2.0, repeated) is None
     assert len(chain.points) == 3 and chain.previous[1] == 1.5
 
+    from granmodel.solution import HalfMesh  # the half-mesh offsets are extrapolated with the unknowns
+
+    def with_half(v, half=True):
+        d = point(v).discrete
+        offset = HalfMesh(mesh[::2], np.array([1.0, -2.0]) * v * v + 3.0) if half else None
+        return SimpleNamespace(discrete=Discrete(d.model, d.mesh, d.unknowns, {}, offset))
+
+    halves = Chain()
+    for v in (0.0, 0.5, 1.25):
+        halves.add(v, with_half(v))
+    guess = prediction(2.0, halves)
+    np.testing.assert_array_equal(guess.half.mesh, mesh[::2])
+    np.testing.assert_allclose(guess.half.offset, [7.0, -5.0], rtol=1e-12)
+    halves.add(1.5, with_half(1.5, half=False))  # a point without an estimate: no offset predicted
+    assert prediction(2.0, halves).half is None
+
 
 def test_a_bad_prediction_falls_back_to_the_warm_start_and_one_on_another_mesh_is_ignored():
     from granmodel import Simulation

@@ -21,7 +21,7 @@ from granmodel.errors import GranmodelError, InputError
 from granmodel.io import atomic_write_json, atomic_write_text, envelope, read_result, strict
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import Simulation
-from granmodel.solution import Discrete, Solution, declared_outputs
+from granmodel.solution import Discrete, HalfMesh, Solution, declared_outputs
 from granmodel.solvers.newton import NewtonSolver
 from granmodel.version import __version__
 
@@ -299,7 +299,9 @@ def prediction(value, chain: Chain) -> Discrete | None:
     """The unknowns at ``value`` extrapolated from the chain's last converged points (natural-parameter
     continuation's predictor): the Lagrange polynomial through those of the most recent point's model,
     build structure and mesh — up to :data:`PREDICTOR_POINTS` (a quadratic; two: the secant) — or None: fewer
-    than two, a value that is not a number, or two points at one value.  Only a first guess: the solve judges
+    than two, a value that is not a number, or two points at one value.  Where those points' error estimates
+    share a half mesh, the half-mesh offsets (:class:`~granmodel.solution.HalfMesh`) are extrapolated by the
+    same polynomial: the start of the point's own half-mesh Newton.  Only a first guess: the solve judges
     it on its residual and falls back to the previous point's unknowns (:meth:`Simulation.solve`), so a poor
     prediction costs iterations, never accuracy."""
     if not _is_number(value) or not chain.points:
@@ -318,11 +320,14 @@ def prediction(value, chain: Chain) -> Discrete | None:
     if len(points) < 2 or len(set(xs)) < len(xs):
         return None
     x = float(value)
-    unknowns = np.zeros_like(last.unknowns)
-    for k, (xk, uk) in enumerate(points):
-        weight = np.prod([(x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k])
-        unknowns = unknowns + weight * uk
-    return Discrete(last.model, last.mesh, unknowns, dict(last.structure))
+    weights = [float(np.prod([(x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k])) for k, xk in enumerate(xs)]
+    unknowns = sum(w * uk for w, (_, uk) in zip(weights, points))
+    halves = [sol.discrete.half for _, sol in reversed(chain.points[-len(points):])]
+    half = None
+    if all(h is not None and len(h.offset) == len(halves[0].offset) and np.array_equal(h.mesh, halves[0].mesh)
+           for h in halves):
+        half = HalfMesh(halves[0].mesh, sum(w * h.offset for w, h in zip(weights, halves)))
+    return Discrete(last.model, last.mesh, unknowns, dict(last.structure), half)
 
 
 def _solve_with_halving(problem: Problem, path: str, value, previous: Solution | None, previous_value,
