@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -95,7 +95,8 @@ class NumericFunction:
         return result
 
 
-class IntervalRows(NamedTuple):
+@dataclass(frozen=True)
+class IntervalRows:
     """One mesh interval's rows (:func:`interval_function`): (r, the Jacobian's nonzeros) and r alone, as
     Functions of (z, x_i, h, p), and the Jacobian's sparsity."""
 
@@ -104,7 +105,8 @@ class IntervalRows(NamedTuple):
     sparsity: ca.Sparsity
 
 
-class SymbolicResidual(NamedTuple):
+@dataclass(frozen=True)
+class SymbolicResidual:
     """R(X; p) as one SX graph (:attr:`CollocationProblem.symbolic`): the symbols X and p, and R."""
 
     X: ca.SX
@@ -112,7 +114,8 @@ class SymbolicResidual(NamedTuple):
     R: ca.SX
 
 
-class EndRows(NamedTuple):
+@dataclass(frozen=True)
+class EndRows:
     """The two ends' rows (:func:`ends_function`): (r, the Jacobian's nonzeros) and r alone, as Functions of
     (z, p), the Jacobian's sparsity, and the row counts of the model's named base and top blocks."""
 
