@@ -109,8 +109,9 @@ class Simulation:
     def solve(self, warm_start: Solution | None = None, predicted: Discrete | None = None) -> Solution:
         """Run the pipeline (module docstring) and return the :class:`~granmodel.solution.Solution`;
         ``warm_start``, a previous solution of the same model, is the first guess.  ``predicted``: unknowns
-        predicted for this problem on this mesh (a sweep's secant step from its last two points), tried
-        before ``warm_start``; ignored unless it is of this model on this mesh."""
+        predicted for this problem on this mesh (a sweep's predictor, :func:`granmodel.studies.sweep.prediction`),
+        tried before ``warm_start``, and its half-mesh offsets, if any, as the error estimate's start; ignored
+        unless it is of this model on this mesh."""
         t0 = time.perf_counter()
         reason = self.model.degenerate(self.setup)
         if reason:
@@ -272,8 +273,8 @@ class Simulation:
         sweep's offsets extrapolated from its last points), else ``warm_start``'s (the neighbour's: the packed
         fine solution is as far from the half-mesh solution as the two discretisations differ, which the
         neighbour's offset cancels), and if that does not converge, from the packed solution itself.  Either
-        way the half-mesh solution is Newton's to the same tolerance, so the estimate does not depend on the
-        start."""
+        way the half-mesh solution is Newton's to the same tolerance, so the estimate depends on the start
+        only through that tolerance (≤ 0.4 % of the estimate on the θ sweeps, docs/solver.md)."""
         model, coarse = self.coarse()
         packed = out.pack_onto(coarse)
         res = None

@@ -52,7 +52,8 @@ class SolverReport:
 class HalfMesh:
     """The error estimate's half-mesh solve of a solution: its mesh and the offset of its unknowns from this
     solution packed onto that mesh (``Outputs.pack_onto``).  The next point of a sweep starts its own
-    half-mesh Newton from its packed solution plus this offset (docs/solver.md)."""
+    half-mesh Newton from its packed solution plus this offset, or plus one extrapolated from the sweep's last
+    points (docs/solver.md)."""
 
     mesh: np.ndarray
     offset: np.ndarray

@@ -635,7 +635,7 @@ def test_the_deep_isotropic_bed_with_an_infinite_error_estimate_is_flagged_and_s
     assert sol.status == "converged" and sol.solver.error_estimate <= deep.solver.target_error
     assert sol.solver.mesh_intervals > 128 and "mesh refined from" in sol.solver.message  # refined, to the
     # meshes its error model predicts (docs/solver.md; 184 intervals, where doubling reached 256)
-    monkeypatch.setattr(Simulation, "_error_estimate", lambda self, out, summary, warm_start=None: (float("inf"), None))
+    monkeypatch.setattr(Simulation, "_error_estimate", lambda self, out, summary, *starts: (float("inf"), None))
     sol = solve(deep)
     assert sol.converged and sol.status == "flagged"
     sol.to_json(tmp_path / "deep.json")

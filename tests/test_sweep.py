@@ -85,7 +85,7 @@ def test_the_predictor_extrapolates_the_last_points_on_the_same_discretisation()
     repeated = Chain(point(1.0), 1.0)
     repeated.add(1.0, point(1.0))
     assert prediction(2.0, repeated) is None
-    assert len(chain.points) == 3 and chain.previous[1] == 1.5
+    assert len(chain.points) == 3 and chain.points[-1].value == 1.5
 
     from granmodel.solution import HalfMesh  # the half-mesh offsets are extrapolated with the unknowns
 

@@ -278,21 +278,30 @@ PREDICTOR_POINTS = 3  # the predictor's polynomial goes through up to this many 
 #                      secant through two: 15 % more residual evaluations on the isotropic θ sweep, 7 % anisotropic)
 
 
+@dataclass(frozen=True)
+class ChainPoint:
+    """A converged point of a sweep's warm-start chain: the swept value and its solution."""
+
+    value: object
+    solution: Solution
+
+
 class Chain:
-    """The last converged points of a sweep's warm-start chain, (value, solution), most recent last: at most
+    """The last converged points of a sweep's warm-start chain (:class:`ChainPoint`), most recent last: at most
     :data:`PREDICTOR_POINTS`, what :func:`prediction` extrapolates from."""
 
     def __init__(self, start: Solution | None = None, start_value=None):
-        self.points: list = [] if start is None else [(start_value, start)]
+        self.points: list = [] if start is None else [ChainPoint(start_value, start)]
 
     def add(self, value, solution: Solution) -> None:
         """Append a converged point (the oldest beyond PREDICTOR_POINTS is dropped)."""
-        self.points = (self.points + [(value, solution)])[-PREDICTOR_POINTS:]
+        self.points = (self.points + [ChainPoint(value, solution)])[-PREDICTOR_POINTS:]
 
     @property
     def previous(self) -> tuple:
-        """(solution, value) of the most recent point, or (None, None)."""
-        return (self.points[-1][1], self.points[-1][0]) if self.points else (None, None)
+        """(solution, value) of the most recent point — the order :func:`solve_point` takes them — or
+        (None, None)."""
+        return (self.points[-1].solution, self.points[-1].value) if self.points else (None, None)
 
 
 def prediction(value, chain: Chain) -> Discrete | None:
@@ -306,23 +315,23 @@ def prediction(value, chain: Chain) -> Discrete | None:
     prediction costs iterations, never accuracy."""
     if not _is_number(value) or not chain.points:
         return None
-    last = chain.points[-1][1].discrete
+    last = chain.points[-1].solution.discrete
     if last is None:
         return None
-    points = []
-    for v, sol in reversed(chain.points):  # back from the most recent while the points share its discretisation
-        d = sol.discrete
-        if not _is_number(v) or d is None or d.model != last.model or d.structure != last.structure \
+    xs, discretes = [], []  # back from the most recent point while the points share its discretisation
+    for point in reversed(chain.points):
+        d = point.solution.discrete
+        if not _is_number(point.value) or d is None or d.model != last.model or d.structure != last.structure \
                 or len(d.unknowns) != len(last.unknowns) or not np.array_equal(d.mesh, last.mesh):
             break
-        points.append((float(v), d.unknowns))
-    xs = [x for x, _ in points]
-    if len(points) < 2 or len(set(xs)) < len(xs):
+        xs.append(float(point.value))
+        discretes.append(d)
+    if len(xs) < 2 or len(set(xs)) < len(xs):
         return None
     x = float(value)
     weights = [float(np.prod([(x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k])) for k, xk in enumerate(xs)]
-    unknowns = sum(w * uk for w, (_, uk) in zip(weights, points))
-    halves = [sol.discrete.half for _, sol in reversed(chain.points[-len(points):])]
+    unknowns = sum(w * d.unknowns for w, d in zip(weights, discretes))
+    halves = [d.half for d in discretes]
     half = None
     if all(h is not None and len(h.offset) == len(halves[0].offset) and np.array_equal(h.mesh, halves[0].mesh)
            for h in halves):
