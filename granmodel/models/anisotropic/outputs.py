@@ -110,19 +110,27 @@ class AnisotropicOutputs(Outputs):
         zeta = np.atleast_1d(np.asarray(zeta, float))
         return self._fields(zeta, *self.state(zeta))
 
-    def _fields(self, zeta, y, lam) -> dict:
-        nu, free = self.model.packing(lam)
+    def _second_moment(self, y) -> dict:
+        """w, T, the K̂ entries (:data:`KHAT`, K̂ = T a; khat11 = −khat22 − khat33: K̂ is traceless) and the
+        directional temperatures T_t, T_τ, T_n (the diagonal of T I + K̂) from the states y (points, n)."""
         Y = self.model.states.unpack(y)
         w = np.exp(Y["ln_w"])
         T = w**2
         k = {name: T * Y["a"][:, i] for i, name in enumerate(KHAT)}
+        k["khat11"] = -k["khat22"] - k["khat33"]
+        return {"w": w, "T": T, **k, "T_t": T + k["khat11"], "T_tau": T + k["khat22"], "T_n": T + k["khat33"]}
+
+    def _fields(self, zeta, y, lam) -> dict:
+        nu, free = self.model.packing(lam)
+        Y = self.model.states.unpack(y)
+        moment = self._second_moment(y)
+        w = moment["w"]
         du, g, _, _ = self._local(zeta, y, lam)
         q = (w * np.exp(-2.0 * zeta))[:, None] * Y["f"]  # [tr, q̂22, q̂33, q12, q13, q23]
-        out = {"nu": nu, "free": free, "w": w, "T": T, "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
+        out = {"nu": nu, "free": free, "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
                "du_t_dz": du[:, 0], "du_tau_dz": du[:, 1],
                "dT_dz": 2.0 * w * self.model.GRADIENTS.unpack(g)["dw_dz"], "q": q[:, 0],
-               "fluxes": q, "khat11": -k["khat22"] - k["khat33"], **k}
-        out["T_t"], out["T_tau"], out["T_n"] = T + out["khat11"], T + k["khat22"], T + k["khat33"]
+               "fluxes": q, **moment}
         tr = q[:, 0]
         q22, q33 = q[:, 1] + tr / 3.0, q[:, 2] + tr / 3.0
         out.update(zip(FLUXES, (tr - q22 - q33, q22, q33, q[:, 3], q[:, 4], q[:, 5])))
@@ -232,8 +240,8 @@ class AnisotropicOutputs(Outputs):
 
         The second moment ⟨C C⟩ = T I + K̂ must be positive definite; the closures are linear
         in K̂ (Section 2.4), so strongly driven beds can leave that range."""
-        zs, y, lam, _ = (a[::2] for a in self._dense)  # 4 points per interval
-        f = self._fields(zs, y, lam)
+        zs, y, _, _ = (a[::2] for a in self._dense)  # 4 points per interval
+        f = self._second_moment(y)  # T I + K̂ only: not the local fluxes and gradients of _fields
         M = np.empty((len(zs), 3, 3))
         M[:, 0, 0], M[:, 1, 1], M[:, 2, 2] = f["T_t"], f["T_tau"], f["T_n"]
         M[:, 0, 1] = M[:, 1, 0] = f["k12"]
@@ -338,11 +346,9 @@ class AnisotropicOutputs(Outputs):
             y, lam = self.state(zeta)
         nu = self.model.packing(lam)[0]
         Y = self.model.states.unpack(y)
-        w = np.exp(Y["ln_w"])
-        T = w**2
-        k22, k33 = T * Y["a"][:, KHAT.index("khat22")], T * Y["a"][:, KHAT.index("khat33")]
-        return {"nu": nu, "w": w, "T": T, "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
-                "q": w * np.exp(-2.0 * zeta) * Y["f"][:, 0], "T_t": T - k22 - k33, "T_tau": T + k22, "T_n": T + k33}
+        m = self._second_moment(y)
+        return {"nu": nu, "w": m["w"], "T": m["T"], "u_t": Y["u"][:, 0], "u_tau": Y["u"][:, 1],
+                "q": m["w"] * np.exp(-2.0 * zeta) * Y["f"][:, 0], "T_t": m["T_t"], "T_tau": m["T_tau"], "T_n": m["T_n"]}
 
     def profile_fields(self, zeta) -> dict:
         zeta = np.atleast_1d(np.asarray(zeta, float))
