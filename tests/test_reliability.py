@@ -158,9 +158,12 @@ big = sol.to_dict()
 big["padding"] = [[0.1 * i + j for i in range(1000)] for j in range(40)]  # a write of about 1 MB
 sol.to_json(target)
 print("ready", flush=True)
-n = 0
+n, resumed = 0, False
 while True:
     try:
+        if resumed:  # inside the try: the parent sends the next interrupt only after this line
+            print("running", flush=True)
+            resumed = False
         while True:
             if n % 2:
                 atomic_write_json(target, big)
@@ -175,6 +178,7 @@ while True:
         print(f"interrupted {n} {'inside' if inside else 'between'}", flush=True)
     if sys.stdin.readline().strip() != "go":
         break
+    resumed = True
 """
 
 
@@ -281,6 +285,8 @@ def test_sigint_during_repeated_writes_never_damages_the_target(tmp_path):
             assert _no_temp_files(tmp_path) == []
             proc.stdin.write("go\n" if trial < last else "stop\n")
             proc.stdin.flush()
+            if trial < last:  # the child has left its wait for 'go' (else, on a loaded machine, the next
+                _wait_line(proc, "running")  # interrupt could land in that wait, outside the loop's try)
     finally:
         _stop(proc)
     assert writes[-1] >= 1 and True in shapes  # the big shape was written and read back complete
@@ -299,8 +305,12 @@ import granmodel.plotting, granmodel.simulation  # noqa: F401 - imported once: a
 
 cfg, target = sys.argv[1:3]
 print("ready", flush=True)
+resumed = False
 while True:
     try:
+        if resumed:  # inside the try: the parent sends the next interrupt only after this line
+            print("running", flush=True)
+            resumed = False
         rc = main(["solve", cfg, "--json", target])
         if rc == 0:
             continue
@@ -309,6 +319,7 @@ while True:
         print("interrupted outside", flush=True)
     if sys.stdin.readline().strip() != "go":
         break
+    resumed = True
 """
 
 
@@ -332,6 +343,8 @@ def test_sigint_during_solve_json_keeps_the_good_file_and_exits_130(tmp_path, co
             assert _no_temp_files(tmp_path) == []
             proc.stdin.write("go\n" if trial < last else "stop\n")
             proc.stdin.flush()
+            if trial < last:  # the child has left its wait for 'go' (else, on a loaded machine, the next
+                _wait_line(proc, "running")  # interrupt could land in that wait, outside the loop's try)
     finally:
         err = _stop(proc)
     assert set(codes) <= {"130", "outside"} and codes.count("130") >= 6  # inside main: exit 130
