@@ -247,10 +247,9 @@ class CollocationProblem:
                 rows[name] = slice(start, start + size)
                 start += size
         self.residual_rows = rows  # name of a boundary block -> its rows of R
-        # R and the Jacobian's nonzeros: the interval function mapped over the intervals, the ends function once
-        # The intervals' rows are one SX graph with the interval's inlined N times (mesh positions as constants:
-        # twice as fast as a map over the intervals); the ends' rows are called from an MX graph, so that
-        # vectorised (MX) ends are evaluated as such.
+        # R and the Jacobian's nonzeros: the intervals' rows are one SX graph with the interval's inlined N times
+        # (mesh positions as constants: twice as fast as a map over the intervals); the ends' rows are called from
+        # an MX graph, so that vectorised (MX) ends are evaluated as such.
         Xs, ps = ca.SX.sym("X", n), ca.SX.sym("p", model.parameters.size)
         inlined = [interval.function(Xs[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i],
                                      ps) for i in range(N)]
@@ -457,7 +456,8 @@ class CollocationProblem:
         no state between calls."""
         key = (tolerance, max_iterations)
         if key not in self._rootfinders:
-            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", {"x": self.symbolic.X, "p": self.symbolic.p, "g": self.symbolic.R}, {
+            sym = self.symbolic
+            self._rootfinders[key] = ca.rootfinder("rf", "fast_newton", {"x": sym.X, "p": sym.p, "g": sym.R}, {
                 "abstol": tolerance, "max_iter": max_iterations, "error_on_fail": False,
             })
         return self._rootfinders[key]

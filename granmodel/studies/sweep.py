@@ -399,7 +399,7 @@ def solve_point(problem: Problem, path: str, value, previous: Solution | None, p
         return _solve_with_halving(problem, path, value, previous, previous_value, solver, predicted=predicted,
                                    validated=validated)
     except POINT_ERRORS as exc:
-        target = problem.replace(path, value)
+        target = problem.replace(path, value) if validated is None else validated
         return Solution.failed(target, _model_name(target), exc, time.perf_counter() - t0)
 
 

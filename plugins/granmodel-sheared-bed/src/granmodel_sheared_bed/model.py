@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 
 from granmodel.closures import tensor
-from granmodel.closures.tensor import as_sx
+from granmodel.closures.tensor import as_symbolic
 from granmodel.layout import NamedLayout, pairs_of
 from granmodel.models.base import Model, ModelMismatchError, ProblemSetup
 from granmodel.models.common import inclined_bed_parameters, inclined_bed_values, wall_symbols
@@ -108,7 +108,7 @@ class ShearedIsotropic(IsotropicFreeSurface):
         du = ca.solve(ca.jacobian(shear, dU), target)  # shear(0) = 0: linear in du/dz
         at = {k: ca.substitute(v, dU, du) for k, v in
               (("work", c["work"]), ("factor", c["dissipation_factor"]),
-               ("khat", ca.vertcat(*pairs_of(as_sx(c["Khat"])))))}
+               ("khat", ca.vertcat(*pairs_of(as_symbolic(c["Khat"])))))}
         dissipation = self.closure.dissipation(nu, T, P["e"], free) * at["factor"]
         return ca.Function("sheared_local", [x, y, lam, lp], [du, dissipation, at["work"], at["khat"]])
 
