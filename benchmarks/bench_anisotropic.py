@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, profile_table, timed
+from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, profile_table, timed, vm_sweep
 
 from granmodel import NewtonSolver, Problem, sweep
 from granmodel.io import atomic_write_json
@@ -44,6 +44,8 @@ def main() -> dict:
         "sweep50_full_api_s": api_s,
         "sweep50_full_api_meshes": sorted({s.solver.mesh_intervals for s in api.solutions}),
         "sweep50_full_api_failures": len(api.failures),
+        "sweep50_full_api_vm_only_s": (vm_s := vm_sweep(problem, thetas)),
+        "ratio_vm_only_over_native": vm_s / api_s,
         "full_api_profile": profile_table(problem, thetas),
         "notes": "warm re-solve: chord Newton from the previous solution, starting from the previous point's "
                  "LU factors as a sweep does (fresh_factors: factoring first); cold solve includes the "

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from granmodel import NewtonSolver, Problem, Simulation, sweep
+from granmodel.discretisation import native
 from granmodel.discretisation.cache import default_cache
 from granmodel.io import atomic_write_json
 
@@ -61,9 +62,19 @@ def cold_and_warm(problem: Problem):
     return build_s, sim, cold_s, sol, (warm_s, cold_factors_s), res, thetas, params
 
 
+def vm_sweep(problem: Problem, thetas) -> float:
+    """The full-API sweep with native code off (CasADi's VM only), timed after one untimed run that builds
+    the VM's functions: the same run's comparison for the native code's speed-up."""
+    with native.use("never"):
+        sweep(problem, "vibration.theta_deg", list(thetas), progress=False)
+        return timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))[0]
+
+
 def cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res) -> dict:
-    """The report entries both benchmarks share: mesh, cold build and solve, warm re-solve."""
+    """The report entries both benchmarks share: mesh, native code, cold build and solve, warm re-solve."""
     return {
+        "native_code": f"mode {native.mode()}, compiler {native.compiler()} (libraries from the disk cache: "
+                       "the cold build does not include a first compilation)",
         "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
                 f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
                 f"{sim.setup.n_nodes} boundary quadrature nodes",
@@ -98,6 +109,7 @@ def main() -> dict:
     api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
 
     bvp_s, bvp_failures, bvp_error = solve_bvp_sweep(problem, thetas, api)
+    vm_s = vm_sweep(problem, thetas)
     report = {
         **cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res),
         "sweep50_newton_only_s": sweep_raw_s,
@@ -105,6 +117,8 @@ def main() -> dict:
         "sweep50_parameter_packing_s": pack_s,
         "sweep50_full_api_s": api_s,
         "sweep50_full_api_failures": len(api.failures),
+        "sweep50_full_api_vm_only_s": vm_s,
+        "ratio_vm_only_over_native": vm_s / api_s,
         "sweep50_solve_bvp_tol1e-3_s": bvp_s,
         "sweep50_solve_bvp_failures": bvp_failures,
         "sweep50_solve_bvp_worst_relative_error": bvp_error,

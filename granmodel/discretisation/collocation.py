@@ -36,6 +36,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
+from granmodel.discretisation import native
+
 CACHED_MIN_POINTS = 64  # interpolant: point sets of at least this many points go through cached sparse
 #                         interpolation matrices; smaller ones are evaluated directly
 CACHED_POINT_SETS = 16  # interpolation matrices kept per build (the most recently used point sets)
@@ -45,22 +47,38 @@ class NumericFunction:
     """A CasADi Function evaluated numpy in, numpy out through CasADi's buffer API: no DM conversion of
     the inputs or outputs (for the residual of a 2 864-unknown problem that halves the cost of a call).
     Inputs are copied into buffers and outputs out of them, so the arrays given and returned are the
-    caller's; one set of buffers per thread."""
+    caller's; one set of buffers per thread.
 
-    def __init__(self, function: ca.Function):
-        self.function = function
+    With ``native=True`` the function is evaluated as native code where the mode of
+    :mod:`granmodel.discretisation.native` allows (the same values, faster); with ``map_size=n`` it is
+    evaluated as ``function.map(n)`` over n points, the inputs numbered in ``shared`` given once for all
+    points rather than repeated.  Copies and pickles carry the function and these settings only: the
+    native code is loaded again (from the disk cache) where they are used."""
+
+    def __init__(self, function: ca.Function, native: bool = False, map_size: int | None = None,
+                 shared: tuple = ()):
+        self.function, self.native, self.map_size, self.shared = function, native, map_size, tuple(shared)
         self._local = threading.local()
 
     def __getstate__(self) -> dict:  # copies and pickles carry the function, not this thread's buffers
-        return {"function": self.function}
+        return {"function": self.function, "native": self.native, "map_size": self.map_size, "shared": self.shared}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["function"])
+        self.__init__(**state)
+
+    def _evaluated(self, current: str) -> ca.Function:
+        """The Function that runs: native or not (mode ``current``), mapped or not."""
+        f = native.compiled(self.function, current) if self.native else self.function
+        if self.map_size is not None:
+            reduce_in = [i in self.shared for i in range(f.n_in())]
+            f = f.map(self.map_size, reduce_in, [False] * f.n_out())
+        return f
 
     def _state(self):
+        current = native.mode() if self.native else "never"
         state = getattr(self._local, "state", None)
-        if state is None:
-            f = self.function
+        if state is None or state[0] != current:
+            f = self._evaluated(current)
             buf, run = f.buffer()
             ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
             outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
@@ -70,14 +88,15 @@ class NumericFunction:
                 buf.set_res(i, memoryview(o))
             dense = [f.sparsity_out(i).is_dense() for i in range(f.n_out())]
             rows = [None if d else np.array(f.sparsity_out(i).find()) for i, d in enumerate(dense)]  # column-major
-            state = self._local.state = (buf, run, ins, outs, rows)
+            numel = [f.numel_out(i) for i in range(f.n_out())]
+            state = self._local.state = (current, f, run, ins, outs, rows, numel, buf)  # f and buf kept alive
         return state
 
     def __call__(self, *args) -> list:
         """The outputs (dense numpy vectors, in the function's column-major order) at the inputs ``args``
         (array-likes of the inputs' sizes; for a mapped function an input of one point's size is repeated
         for every point, as CasADi does)."""
-        _, run, ins, outs, rows = self._state()
+        _, _, run, ins, outs, rows, numel, _ = self._state()
         for buffer, value in zip(ins, args):
             value = np.asarray(value, float).ravel(order="F")
             if value.size != buffer.size and value.size and buffer.size % value.size == 0:
@@ -89,7 +108,7 @@ class NumericFunction:
             if rows[k] is None:
                 result.append(out.copy())
             else:  # a sparse output: its nonzeros scattered into the dense (column-major) vector
-                full = np.zeros(self.function.numel_out(k))
+                full = np.zeros(numel[k])
                 full[rows[k]] = out
                 result.append(full)
         return result
@@ -208,6 +227,54 @@ def ends_function(model, x_base: float, x_top: float, symbols=ca.SX, sparsity: c
     return EndRows(ca.Function("ends", [z, p], [r, nonzeros]), ca.Function("ends_r", [z, p], [r]), sparsity, *sizes)
 
 
+@dataclass(frozen=True)
+class _Assembly:
+    """What R and its Jacobian are assembled from: one interval's rows, the ends' rows, the columns of X each
+    takes, and the permutation of their Jacobian nonzeros into CSC order (:class:`CollocationProblem`)."""
+
+    interval: IntervalRows
+    ends: EndRows
+    interval_columns: np.ndarray  # (N, unknowns of one interval)
+    end_columns: np.ndarray
+    order: np.ndarray
+    n_unknowns: int
+
+    def inlined(self, mesh) -> tuple:
+        """The intervals' rows (r, nonzeros) and r alone as SX Functions of (X, p): the interval inlined N
+        times, its position and length constants."""
+        N = len(mesh) - 1
+        Xs, ps = ca.SX.sym("X", self.n_unknowns), ca.SX.sym("p", self.interval.function.size1_in(3))
+        rows = [self.interval.function(Xs[self.interval_columns[i].tolist()], mesh[i], mesh[i + 1] - mesh[i], ps)
+                for i in range(N)]
+        return (ca.Function("intervals", [Xs, ps], [ca.vertcat(*[r for r, _ in rows]), ca.vertcat(*[j for _, j in rows])]),
+                ca.Function("intervals_r", [Xs, ps], [ca.vertcat(*[r for r, _ in rows])]))
+
+    def functions(self, model, mesh, in_row_order, current: str) -> tuple:
+        """(R alone, (R, the Jacobian's nonzeros in CSC order)) as NumericFunctions of (X, p), the intervals'
+        rows native code mapped over the intervals (``current`` not 'never') or the inlined SX graph."""
+        X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
+        z_ends = X[self.end_columns.tolist()]
+        r_ends, j_ends = self.ends.function(z_ends, p)
+        both = native.compiled(self.interval.function, current)
+        alone = native.compiled(self.interval.residual, current)
+        if both is self.interval.function or alone is self.interval.residual:  # the VM: the inlined graph
+            intervals, intervals_r = self.inlined(mesh)
+            r_intervals, j_intervals = intervals(X, p)
+            r_alone = intervals_r(X, p)
+        else:
+            N, width = self.interval_columns.shape
+            Z = ca.reshape(X[self.interval_columns.ravel().tolist()], width, N)  # column i: interval i's unknowns
+            starts, lengths = ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
+            shared = [False, False, False, True]  # p once for all intervals
+            r_intervals, j_intervals = (ca.vec(v) for v in both.map(N, shared, [False, False])(Z, starts, lengths, p))
+            r_alone = ca.vec(alone.map(N, shared, [False])(Z, starts, lengths, p))
+        R = in_row_order(r_ends, r_intervals)
+        values = ca.vertcat(j_ends, j_intervals)[self.order.tolist()]
+        R_alone = in_row_order(self.ends.residual(z_ends, p), r_alone)  # without the Jacobian's work
+        return (NumericFunction(ca.Function("residual_values", [X, p], [R_alone])),
+                NumericFunction(ca.Function("jacobian_values", [X, p], [R, values])))
+
+
 class CollocationProblem:
     """The discretised BVP R(X; p) = 0 with its exact sparse Jacobian."""
 
@@ -247,22 +314,6 @@ class CollocationProblem:
                 rows[name] = slice(start, start + size)
                 start += size
         self.residual_rows = rows  # name of a boundary block -> its rows of R
-        # R and the Jacobian's nonzeros: the intervals' rows are one SX graph with the interval's inlined N times
-        # (mesh positions as constants: twice as fast as a map over the intervals); the ends' rows are called from
-        # an MX graph, so that vectorised (MX) ends are evaluated as such.
-        Xs, ps = ca.SX.sym("X", n), ca.SX.sym("p", model.parameters.size)
-        inlined = [interval.function(Xs[interval_columns[i].tolist()], self.mesh[i], self.mesh[i + 1] - self.mesh[i],
-                                     ps) for i in range(N)]
-        inputs = [Xs, ps]
-        intervals = ca.Function("intervals", inputs, [ca.vertcat(*[r for r, _ in inlined]),
-                                                      ca.vertcat(*[j for _, j in inlined])])
-        intervals_r = ca.Function("intervals_r", inputs, [ca.vertcat(*[r for r, _ in inlined])])
-        X, p = ca.MX.sym("X", n), ca.MX.sym("p", model.parameters.size)
-        z_ends = X[end_columns.tolist()]
-        self._n_base = n_base
-        r_ends, j_ends = ends.function(z_ends, p)
-        r_intervals, j_intervals = intervals(X, p)
-        R = self._in_row_order(r_ends, r_intervals)
         # the Jacobian's pattern from the blocks' (row, column) triplets; its nonzeros in CSC order
         trip_rows = [end_rows[np.array(ends.sparsity.row(), dtype=int)]]
         trip_cols = [end_columns[np.array(ends.sparsity.get_col(), dtype=int)]]
@@ -275,16 +326,27 @@ class CollocationProblem:
         if np.any((np.diff(col) == 0) & (np.diff(row) == 0)):
             raise RuntimeError("overlapping Jacobian blocks")  # every row belongs to one block
         colind = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
-        values = ca.vertcat(j_ends, j_intervals)[order.tolist()]
-        R_alone = self._in_row_order(ends.residual(z_ends, p), intervals_r(X, p))  # without the Jacobian's work
-        self._residual_values = NumericFunction(ca.Function("residual_values", [X, p], [R_alone]))
-        self._jacobian_values = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
+        self._n_base = n_base
         self._csc_structure = (row, colind, (n, n))
         self.jacobian_nnz = len(row)
-        self._pieces = (intervals_r, scalar_ends.residual, end_columns)
+        self._assembly = _Assembly(interval, ends, interval_columns, end_columns, order, n)
+        self._pieces = (scalar_ends.residual, end_columns)
+        self._numeric = {}  # mode -> (residual_values, jacobian_values): built on first use (_numeric_functions)
+        self._numeric_functions(native.mode())
         self._rootfinders = {}
         self._matrices, self._matrices_lock = {}, threading.Lock()
         self.build_time = time.perf_counter() - t0
+
+    def _numeric_functions(self, current: str) -> tuple:
+        """The NumericFunctions Newton evaluates — R alone, and (R, the Jacobian's nonzeros in CSC order) —
+        for native-code mode ``current``, built once per mode.  Each is an MX Function calling two pieces:
+        the ends' rows, and the intervals' rows: with native code, the compiled interval function mapped
+        over the intervals (the mesh positions as constants of the MX graph, so one compilation serves every
+        mesh); in CasADi's VM, one SX graph with the interval's inlined N times (twice as fast there as a
+        map over the intervals)."""
+        if current not in self._numeric:
+            self._numeric[current] = self._assembly.functions(self.model, self.mesh, self._in_row_order, current)
+        return self._numeric[current]
 
     def _in_row_order(self, r_ends, r_intervals):
         """R from the ends' rows and the intervals': the base's rows, the intervals', the top's."""
@@ -295,8 +357,9 @@ class CollocationProblem:
         """R(X; p) as one SX graph (:class:`SymbolicResidual`), the intervals' equations inlined and the ends' rows in scalar
         form (built on first use, for what differentiates or embeds it: design, sensitivities, CasADi's
         rootfinder).  Newton evaluates the mapped functions built above, with the same values."""
-        intervals_r, ends_r, end_columns = self._pieces
+        ends_r, end_columns = self._pieces
         X, p = ca.SX.sym("X", self.n_unknowns), ca.SX.sym("p", self.model.parameters.size)
+        intervals_r = self._assembly.inlined(self.mesh)[1]
         return SymbolicResidual(X, p, self._in_row_order(ends_r(X[end_columns.tolist()], p), intervals_r(X, p)))
 
     @cached_property
@@ -309,7 +372,7 @@ class CollocationProblem:
         state = dict(self.__dict__)
         for lazy in ("_matrices_lock", "symbolic", "residual"):
             state.pop(lazy, None)
-        state["_matrices"] = {}
+        state["_matrices"], state["_numeric"] = {}, {}  # native code is loaded again where it is used
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -322,13 +385,13 @@ class CollocationProblem:
 
     def residual_values(self, X, p) -> np.ndarray:
         """R(X; p) as a numpy vector (:attr:`residual`, evaluated without DM conversions)."""
-        return self._residual_values(X, p)[0]
+        return self._numeric_functions(native.mode())[0](X, p)[0]
 
     def residual_and_jacobian(self, X, p):
         """R (numpy) and the Jacobian as scipy CSC (CasADi's column-compressed pattern, no conversion)."""
         import scipy.sparse as sp
 
-        r, values = self._jacobian_values(X, p)
+        r, values = self._numeric_functions(native.mode())[1](X, p)
         row, colind, shape = self._csc_structure
         return r, sp.csc_matrix((values, row, colind), shape=shape)
 
@@ -407,7 +470,7 @@ class CollocationProblem:
         def evaluate(x):
             x = np.asarray(x, float)
             if x.ndim == 1 and x.size >= CACHED_MIN_POINTS:  # a scan or a quadrature rule: the same points
-                Ly, La = self._matrices_at(x)                    # on every solution of this mesh
+                Ly, La = self.matrices_at(x)                    # on every solution of this mesh
                 return (Ly @ flat).reshape(-1, self.n_states), (La @ flat).reshape(-1, self.n_algebraic)
             i, s = self._locate(x)
             ys = np.einsum("pk,pkn->pn", self._lagrange(self.tau, s), states[i])
@@ -416,7 +479,7 @@ class CollocationProblem:
 
         return evaluate
 
-    def _matrices_at(self, x: np.ndarray) -> tuple:
+    def matrices_at(self, x: np.ndarray) -> tuple:
         """:meth:`interpolation_matrices` at ``x``, kept for the last CACHED_POINT_SETS point sets."""
         key = x.tobytes()
         with self._matrices_lock:

@@ -128,7 +128,7 @@ class AnisotropicFreeSurface(Model):
     def mapped_values(self, name: str, n: int) -> NumericFunction:
         """:meth:`mapped` for numbers: numpy in and out without DM conversions (the evaluator's batches)."""
         if (name, n, "numeric") not in self._mapped:
-            self._mapped[name, n, "numeric"] = NumericFunction(self.mapped(name, n))
+            self._mapped[name, n, "numeric"] = NumericFunction(self._functions[name], native=True, map_size=n)
         return self._mapped[name, n, "numeric"]
 
     def _local_function(self):

@@ -38,7 +38,7 @@ FIELD = {name: row for row, name in enumerate(POINT_FIELDS)}
 
 def point_function(model, fields=POINT_FIELDS) -> ca.Function:
     """(y, a, x, m_t, e) ↦ the column of ``fields`` (of :data:`POINT_FIELDS`: w, q, ν, free, h = T(1 + 4G),
-    dν/dx) at one point x < 1 from the interpolated states y and λ a (the evaluator's ``state``, ``_h`` and
+    dν/dx; or "lam", the refined λ) at one point x < 1 from the interpolated states y and λ a (the evaluator's ``state``, ``_h`` and
     ``density_slope``).  Only the two scalar parameters are inputs, so that a map over many points does not
     repeat the wall's parameter vector."""
     y = ca.SX.sym("y", model.states.size)
@@ -61,7 +61,7 @@ def point_function(model, fields=POINT_FIELDS) -> ca.Function:
     h = T * (1.0 + 4.0 * model.closure.radial.G(nu, free))
     dT = -m_t * q / (nu * model.closure.conductivity(nu, T, e, free))  # (5.6)
     slope = nu * free * (-1.0 / (1.0 - x) - dT / T) / dlogp(lam, y, e)  # p ∝ T at fixed λ
-    values = {"w": w, "q": q, "nu": nu, "free": free, "h": h, "slope": slope}
+    values = {"w": w, "q": q, "nu": nu, "free": free, "h": h, "slope": slope, "lam": lam}
     return ca.Function("iso_point", [y, a, x, m_t, e], [ca.vertcat(*[values[f] for f in fields])])
 
 
@@ -106,7 +106,7 @@ class IsotropicCompiledSummary:
 
     def __init__(self, model, compiled, point: ca.Function, height: ca.Function, peak: ca.Function):
         self.model, self.compiled = model, compiled
-        self._peak = NumericFunction(peak)  # numbers in and out without DM conversions: 0.155 -> 0.081 ms a call
+        self._peak = NumericFunction(peak, native=True)  # numbers in and out without DM conversions
         mesh = np.asarray(compiled.mesh, float)
         self.mesh = mesh
         g, wgl = HEIGHT_RULE
@@ -123,8 +123,9 @@ class IsotropicCompiledSummary:
         self._scan_matrices = compiled.interpolation_matrices(self.scan)
         self._height_matrices = compiled.interpolation_matrices(self._height_points)
         self._Ltop, _ = compiled.interpolation_matrices(np.array([1.0]))
-        self._point = NumericFunction(point.map(len(self.scan)))  # every field on the scan (from the floor x = 0)
-        self._height = NumericFunction(height.map(len(self._height_points)))  # h only at the height rule's nodes
+        # every field on the scan (from the floor x = 0); h only at the height rule's nodes; m_t, e given once
+        self._point = NumericFunction(point, native=True, map_size=len(self.scan), shared=(3, 4))
+        self._height = NumericFunction(height, native=True, map_size=len(self._height_points), shared=(3, 4))
         self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start
 

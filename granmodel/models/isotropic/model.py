@@ -242,6 +242,15 @@ class IsotropicFreeSurface(Model):
             self._functions["point"] = point_function(self)
         return self._functions["point"]
 
+    def refined_logit_values(self, n: int) -> NumericFunction:
+        """(y, a, x, m_t, e) ↦ λ refined on p(ν, T) = m_t(1 − x) at n points (the states y and λ a interpolated
+        there, point by point; m_t and e once): :func:`compiled_summary.point_function`'s four Newton steps,
+        as native code where available; built once per n."""
+        if ("lam", n) not in self._functions:
+            self._functions["lam", n] = NumericFunction(point_function(self, ("lam",)), native=True, map_size=n,
+                                                        shared=(3, 4))
+        return self._functions["lam", n]
+
     def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
         """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);
         the SX functions built once per model, the interpolation matrices once per mesh.  For this class

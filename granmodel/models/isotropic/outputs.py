@@ -214,11 +214,16 @@ class IsotropicOutputs(Outputs):
             fine = self._interp
             return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
         xn, xc = compiled.mesh, compiled.collocation_x()
-        nodes, _ = self._interp(xn)
         x = xc.ravel()
-        states, a = self._interp(x)
-        lam = self._refined_logit(x, self.model.from_states(states)[0], a)  # as state(x)
-        return compiled.pack(nodes, states.reshape(xc.shape + (-1,)), lam.reshape(xc.shape + (-1,)))
+        ns = self.model.states.size
+        Ly, La = self.compiled.matrices_at(np.concatenate([xn, x]))  # this mesh's polynomials there, kept per mesh
+        X = np.asarray(self.X, float).ravel()
+        y, a = Ly @ X, La @ X
+        nodes, states = y[:len(xn) * ns].reshape(len(xn), ns), y[len(xn) * ns:]
+        # λ refined as state(x) does, in one compiled call (the model's point function)
+        lam = self.model.refined_logit_values(len(x))(states, a[len(xn) * self.model.algebraics.size:], x,
+                                                      self.m_t, self.e)[0]
+        return compiled.pack(nodes, states.reshape(xc.shape + (ns,)), lam.reshape(xc.shape + (-1,)))
 
     def identities(self, profiles: dict) -> dict:
         """Relative residuals of the conservation identities (should sit at solver/quadrature accuracy)."""

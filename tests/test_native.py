@@ -1,0 +1,164 @@
+"""Native code (granmodel.discretisation.native): the same numbers as CasADi's VM, a disk cache that a second
+process loads without compiling, a clear fall-back or error without a compiler, and pickles that work.
+
+The agreement tests need a C compiler (``cc``/``gcc``/``$CC``); without one they are skipped and say so.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import textwrap
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from granmodel import Problem, Simulation
+from granmodel.discretisation import native
+from granmodel.discretisation.collocation import NumericFunction
+
+DRIVEN = {
+    "closure": "isotropic",
+    "particles": {"restitution": 0.9},
+    "bed": {"mass_holdup": 5},
+    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
+    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
+}
+needs_compiler = pytest.mark.skipif(native.compiler() is None, reason="no C compiler: native code not testable")
+
+
+def _small_function(tag: float) -> ca.Function:
+    x, c = ca.SX.sym("x", 3), ca.SX.sym("c")
+    return ca.Function("small", [x, c], [ca.vertcat(ca.exp(x[0]) * c + tag, ca.sin(x[1]) / (1 + x[2] ** 2))])
+
+
+def _relative(a, b) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+@needs_compiler
+@pytest.mark.parametrize("closure", ["isotropic", "anisotropic"])
+def test_native_residual_and_jacobian_are_the_vms(closure):
+    """R and the Jacobian at a solution and at a perturbed point: native code (the compiled interval mapped
+    over the intervals) against the VM (the inlined SX graph), to round-off."""
+    changes = {"solver.mesh_intervals": 12, "solver.error_estimate": False} if closure == "anisotropic" else {}
+    problem = Problem.model_validate({**DRIVEN, "closure": closure})
+    for path, value in changes.items():
+        problem = problem.replace(path, value)
+    sim = Simulation(problem)
+    sol = sim.solve()
+    assert sol.converged, sol.solver.message
+    compiled = Simulation(sol.problem).compiled
+    X = np.asarray(sol.discrete.unknowns, float)
+    rng = np.random.default_rng(3)
+    for point in (X, X * (1 + 1e-3 * rng.standard_normal(X.size))):
+        with native.use("never"):
+            r_vm, J_vm = compiled.residual_and_jacobian(point, sim.p)
+            r_alone_vm = compiled.residual_values(point, sim.p)
+        with native.use("always"):
+            r_nat, J_nat = compiled.residual_and_jacobian(point, sim.p)
+            r_alone_nat = compiled.residual_values(point, sim.p)
+        scale = max(np.max(np.abs(r_vm)), 1.0)
+        assert np.max(np.abs(r_nat - r_vm)) <= 1e-13 * scale
+        assert np.max(np.abs(r_alone_nat - r_alone_vm)) <= 1e-13 * scale
+        assert np.array_equal(J_nat.indices, J_vm.indices) and np.array_equal(J_nat.indptr, J_vm.indptr)
+        assert _relative(J_nat.data, J_vm.data) <= 1e-13
+
+
+@needs_compiler
+def test_native_and_vm_solves_give_the_same_summary_and_estimate():
+    problem = Problem.model_validate(DRIVEN).replace("vibration.theta_deg", 30.0)
+    with native.use("never"):
+        vm = Simulation(problem).solve()
+    with native.use("always"):
+        nat = Simulation(problem).solve()
+    assert vm.converged and nat.converged
+    worst = {k: _relative(nat.summary[k], vm.summary[k]) for k, v in vm.summary.items() if isinstance(v, float)}
+    assert max(worst.values()) <= 1e-11, worst
+    assert abs(nat.solver.error_estimate - vm.solver.error_estimate) <= 1e-6 * vm.solver.error_estimate
+
+
+@needs_compiler
+def test_mapped_numeric_function_with_shared_inputs(tmp_path, monkeypatch):
+    """map_size with shared inputs: the given-once input is the same for every point; native and VM agree."""
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    f = _small_function(0.5)
+    xs = np.linspace(0.1, 1.2, 12)  # 4 points of 3
+    expected = np.asarray(f.map(4)(xs.reshape(4, 3).T, 2.0)).ravel(order="F")
+    for mode in ("never", "always"):
+        with native.use(mode):
+            got = NumericFunction(f, native=True, map_size=4, shared=(1,))(xs, 2.0)[0]
+        assert _relative(got, expected) <= 1e-15, mode
+
+
+@needs_compiler
+def test_the_cache_holds_one_library_per_function_and_a_second_process_loads_it(tmp_path):
+    """Two equal functions share one library; a new process loads it in mode 'always' with a compiler that
+    would fail if called ($CC = false): the library is read from disk, not compiled again."""
+    env = {**os.environ, "GRANMODEL_CACHE_DIR": str(tmp_path)}
+    script = textwrap.dedent("""
+        import casadi as ca, numpy as np
+        from granmodel.discretisation import native
+        x, c = ca.SX.sym("x", 3), ca.SX.sym("c")
+        f = ca.Function("small", [x, c], [ca.vertcat(ca.exp(x[0]) * c + 0.25, ca.sin(x[1]) / (1 + x[2] ** 2))])
+        g = native.compiled(f, "always")
+        assert g is not f
+        print(float(g([0.1, 0.2, 0.3], 2.0)[0]))
+    """)
+    first = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    libraries = list((tmp_path / "native").glob("*.so"))
+    assert len(libraries) == 1
+    second = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                            env={**env, "CC": "false"})
+    assert second.returncode == 0, second.stderr
+    assert second.stdout == first.stdout and float(first.stdout) == pytest.approx(np.exp(0.1) * 2 + 0.25, rel=1e-15)
+    assert list((tmp_path / "native").glob("*.so")) == libraries
+    assert not list((tmp_path / "native").glob(".build-*"))  # no work directory left behind
+    # a compiler that fails: 'always' raises naming the function and the compiler's exit; the library stays
+    broken = subprocess.run([sys.executable, "-c", script.replace("0.25", "0.75")], capture_output=True,
+                            text=True, timeout=300, env={**env, "CC": "false"})
+    assert broken.returncode != 0 and "NativeCodeError" in broken.stderr and "small" in broken.stderr
+    assert list((tmp_path / "native").glob("*.so")) == libraries
+
+
+def test_without_a_compiler_auto_falls_back_and_always_raises(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    f = _small_function(1.5)
+    with pytest.warns(RuntimeWarning, match="small runs in CasADi's virtual machine"):
+        assert native.compiled(f, "auto") is f
+    with pytest.raises(native.NativeCodeError, match="small"):
+        native.compiled(_small_function(2.5), "always")
+    assert native.compiled(f, "never") is f
+    with native.use("auto"), pytest.warns(RuntimeWarning):  # and a NumericFunction still evaluates, in the VM
+        assert float(NumericFunction(_small_function(3.5), native=True)([0.0, 0.0, 0.0], 1.0)[0][0]) == 4.5
+
+
+def test_the_mode_is_checked_and_restored():
+    before = native.mode()
+    with pytest.raises(ValueError, match="one of auto, always, never"):
+        native.use("fast")
+    with native.use("never"):
+        assert native.mode() == "never"
+    assert native.mode() == before
+    bad = subprocess.run([sys.executable, "-c", "import granmodel"], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "GRANMODEL_NATIVE_CODE": "sometimes"})
+    assert bad.returncode != 0 and "GRANMODEL_NATIVE_CODE must be one of auto, always, never" in bad.stderr
+
+
+@needs_compiler
+def test_a_pickled_numeric_function_loads_its_native_code_again(tmp_path, monkeypatch):
+    """A NumericFunction pickled (as for a process pool or Dask) carries the function and its settings, not
+    the loaded library: it loads the native code again where it is unpickled and gives the same values."""
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    xs = np.linspace(0.1, 1.2, 12)
+    with native.use("always"):
+        num = NumericFunction(_small_function(4.5), native=True, map_size=4, shared=(1,))
+        before = num(xs, 2.0)[0]
+        clone = pickle.loads(pickle.dumps(num))
+        assert clone.native and clone.map_size == 4 and clone.shared == (1,)
+        assert np.array_equal(clone(xs, 2.0)[0], before)
