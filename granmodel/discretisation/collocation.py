@@ -18,9 +18,10 @@ R and the Jacobian's nonzeros are these functions on every interval's unknowns, 
 CSC pattern.  The interval's graph has its common subexpressions merged (``ca.cse``: 24 % fewer
 instructions for the whole anisotropic residual, bit-identical values) before it is inlined; the ends'
 graph (the wall's quadrature) is not when it is SX: merging it costs 0.1–0.3 s a build for a few µs a residual.
-What Newton evaluates is an MX Function calling two pieces: the intervals' rows as one SX graph (the
-interval's inlined N times, the mesh positions constants: twice as fast as a map over the intervals) and
-the ends' rows, built as an MX graph for a model that declares ``vectorised_ends`` (the wall's quadrature
+What Newton evaluates is an MX Function calling two pieces: the intervals' rows — with native code
+(:mod:`granmodel.discretisation.native`) the compiled interval function mapped over the intervals, else one
+SX graph with the interval's inlined N times (in CasADi's VM twice as fast as a map over the intervals) —
+and the ends' rows, built as an MX graph for a model that declares ``vectorised_ends`` (the wall's quadrature
 sums as whole-vector operations; merged by ``ca.cse``, which is cheap there), else as SX.  The whole
 residual as one SX graph (:attr:`CollocationProblem.symbolic`), for what differentiates or embeds it, is
 built on first use.  CasADi's AD of that graph gives the same pattern and values as the assembled
