@@ -44,9 +44,9 @@ def main() -> dict:
         "sweep50_full_api_s": api_s,
         "sweep50_full_api_meshes": sorted({s.solver.mesh_intervals for s in api.solutions}),
         "sweep50_full_api_failures": len(api.failures),
+        "full_api_profile": profile_table(problem, thetas),
         "sweep50_full_api_vm_only_s": (vm_s := vm_sweep(problem, thetas)),
         "ratio_vm_only_over_native": vm_s / api_s,
-        "full_api_profile": profile_table(problem, thetas),
         "notes": "warm re-solve: chord Newton from the previous solution, starting from the previous point's "
                  "LU factors as a sweep does (fresh_factors: factoring first); cold solve includes the "
                  "isotropic initial guess and the half-mesh error estimate (a second build); the full-API "

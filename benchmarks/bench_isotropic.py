@@ -109,6 +109,7 @@ def main() -> dict:
     api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
 
     bvp_s, bvp_failures, bvp_error = solve_bvp_sweep(problem, thetas, api)
+    profile = profile_table(problem, thetas)
     vm_s = vm_sweep(problem, thetas)
     report = {
         **cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res),
@@ -123,7 +124,7 @@ def main() -> dict:
         "sweep50_solve_bvp_failures": bvp_failures,
         "sweep50_solve_bvp_worst_relative_error": bvp_error,
         "ratio_solve_bvp_over_full_api": bvp_s / api_s,
-        "full_api_profile": profile_table(problem, thetas),
+        "full_api_profile": profile,
         "notes": "full-API sweep adds per point: Problem validation, collision-rule build, summary "
                  "(heights by quadrature, density peak by root finding) and the half-mesh error estimate",
     }

@@ -125,6 +125,18 @@ def test_the_cache_holds_one_library_per_function_and_a_second_process_loads_it(
     assert list((tmp_path / "native").glob("*.so")) == libraries
 
 
+@needs_compiler
+def test_a_damaged_library_is_compiled_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    f = _small_function(5.5)
+    library = tmp_path / "native" / f"{native.key(f)}.so"
+    library.parent.mkdir(parents=True)
+    library.write_bytes(b"not a shared library")
+    g = native.compiled(f, "always")
+    assert g is not f and float(g([0.0, 0.0, 0.0], 1.0)[0]) == 6.5
+    assert library.read_bytes() != b"not a shared library"  # replaced in place by the compiled one
+
+
 def test_without_a_compiler_auto_falls_back_and_always_raises(tmp_path, monkeypatch):
     monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))

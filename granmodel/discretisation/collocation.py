@@ -60,6 +60,7 @@ class NumericFunction:
                  shared: tuple = ()):
         self.function, self.native, self.map_size, self.shared = function, native, map_size, tuple(shared)
         self._local = threading.local()
+        self._by_mode = {}  # mode -> the Function that runs (built once: compiling or loading costs ms)
 
     def __getstate__(self) -> dict:  # copies and pickles carry the function, not this thread's buffers
         return {"function": self.function, "native": self.native, "map_size": self.map_size, "shared": self.shared}
@@ -69,10 +70,13 @@ class NumericFunction:
 
     def _evaluated(self, current: str) -> ca.Function:
         """The Function that runs: native or not (mode ``current``), mapped or not."""
-        f = native.compiled(self.function, current) if self.native else self.function
-        if self.map_size is not None:
-            reduce_in = [i in self.shared for i in range(f.n_in())]
-            f = f.map(self.map_size, reduce_in, [False] * f.n_out())
+        f = self._by_mode.get(current)
+        if f is None:
+            f = native.compiled(self.function, current) if self.native else self.function
+            if self.map_size is not None:
+                reduce_in = [i in self.shared for i in range(f.n_in())]
+                f = f.map(self.map_size, reduce_in, [False] * f.n_out())
+            self._by_mode[current] = f
         return f
 
     def _state(self):

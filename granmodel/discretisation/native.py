@@ -6,8 +6,10 @@ the functions here (one collocation interval's rows and Jacobian; the summary's 
 functions that do not depend on the mesh are compiled — they are mapped over the intervals or points by
 CasADi — so one compilation serves every mesh, refinement and parameter value, and it is kept on disk:
 
-* the key is a SHA-256 of the function's serialisation, CasADi's version and the compiler flags (not the
-  compiler: a library any compiler built does the same operations);
+* the key is a SHA-256 of the function's serialisation, CasADi's version, the compiler flags and the
+  platform (OS and machine: a cache directory shared by the nodes of a cluster may hold libraries of
+  several), not the compiler (a library any compiler built does the same operations);
+* a library that does not load (damaged, or not a library) is compiled again once, in place;
 * the library lies in :func:`cache_directory` (``$GRANMODEL_CACHE_DIR``, else ``$XDG_CACHE_HOME/granmodel``,
   else ``~/.cache/granmodel``), under ``native/<key>.so``; it is written to a temporary name and moved into
   place, so that a process never loads a half-written library and two processes compiling the same
@@ -27,8 +29,10 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 import threading
 import warnings
@@ -101,7 +105,7 @@ def cache_directory() -> Path:
 def key(function: ca.Function) -> str:
     """The cache key of ``function`` (module docstring)."""
     digest = hashlib.sha256()
-    for part in (function.serialize(), ca.__version__, " ".join(FLAGS)):
+    for part in (function.serialize(), ca.__version__, " ".join(FLAGS), sys.platform, platform.machine()):
         digest.update(part.encode())
         digest.update(b"\0")
     return digest.hexdigest()[:32]
@@ -154,7 +158,11 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
         try:
             if not library.exists():
                 _build(function, cc, library)
-            loaded = ca.external(function.name(), str(library))
+            try:
+                loaded = ca.external(function.name(), str(library))
+            except RuntimeError:  # a damaged library: compiled again, once
+                _build(function, cc, library)
+                loaded = ca.external(function.name(), str(library))
         except (OSError, RuntimeError, subprocess.SubprocessError) as err:
             if current == "always":
                 raise NativeCodeError(f"native code for {function.name()}: {err}") from err
