@@ -73,8 +73,9 @@ def vm_sweep(problem: Problem, thetas) -> float:
 def cold_and_warm_report(build_s, sim, cold_s, sol, warm_s, res) -> dict:
     """The report entries both benchmarks share: mesh, native code, cold build and solve, warm re-solve."""
     return {
-        "native_code": f"mode {native.mode()}, compiler {native.compiler()} (libraries from the disk cache: "
-                       "the cold build does not include a first compilation)",
+        "native_code": f"mode {native.mode()}, native residual {sim.compiled.uses_native_code}, compiler "
+                       f"{' '.join(native.compiler() or ['none'])} (libraries from the disk cache: the cold build "
+                       "does not include a first compilation)",
         "mesh": f"{sim.compiled.n_intervals} intervals x {sim.compiled.degree} Legendre points, "
                 f"{sim.compiled.n_unknowns} unknowns, Jacobian nnz {sim.compiled.jacobian_nnz}, "
                 f"{sim.setup.n_nodes} boundary quadrature nodes",

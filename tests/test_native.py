@@ -54,6 +54,10 @@ def test_native_residual_and_jacobian_are_the_vms(closure):
     compiled = Simulation(sol.problem).compiled
     X = np.asarray(sol.discrete.unknowns, float)
     rng = np.random.default_rng(3)
+    with native.use("always"):
+        assert compiled.uses_native_code  # the comparison below is native against the VM, not the VM twice
+    with native.use("never"):
+        assert not compiled.uses_native_code
     for point in (X, X * (1 + 1e-3 * rng.standard_normal(X.size))):
         with native.use("never"):
             r_vm, J_vm = compiled.residual_and_jacobian(point, sim.p)
@@ -126,6 +130,16 @@ def test_the_cache_holds_one_library_per_function_and_a_second_process_loads_it(
 
 
 @needs_compiler
+def test_cc_with_arguments(tmp_path, monkeypatch):
+    """$CC is split as a shell would ('ccache gcc', 'gcc -m64')."""
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", f"{native.compiler()[0]} -g0")
+    assert native.compiler()[1:] == ["-g0"]
+    f = _small_function(7.5)
+    assert native.compiled(f, "always") is not f
+
+
+@needs_compiler
 def test_a_damaged_library_is_compiled_again(tmp_path, monkeypatch):
     monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
     f = _small_function(5.5)
@@ -137,7 +151,19 @@ def test_a_damaged_library_is_compiled_again(tmp_path, monkeypatch):
     assert library.read_bytes() != b"not a shared library"  # replaced in place by the compiled one
 
 
-def test_without_a_compiler_auto_falls_back_and_always_raises(tmp_path, monkeypatch):
+def test_without_a_compiler_the_vm_runs_silently_and_always_raises(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # no cc, no gcc
+    assert native.compiler() is None
+    f = _small_function(6.5)
+    assert native.compiled(f, "auto") is f  # the documented VM case: no warning (filterwarnings = error)
+    with pytest.raises(native.NativeCodeError, match="no C compiler found"):
+        native.compiled(f, "always")
+    assert not (tmp_path / "native").exists() or not list((tmp_path / "native").glob("*.so"))
+
+
+def test_a_compiler_that_does_not_run_falls_back_with_a_warning_and_always_raises(tmp_path, monkeypatch):
     monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     f = _small_function(1.5)
@@ -150,12 +176,25 @@ def test_without_a_compiler_auto_falls_back_and_always_raises(tmp_path, monkeypa
         assert float(NumericFunction(_small_function(3.5), native=True)([0.0, 0.0, 0.0], 1.0)[0][0]) == 4.5
 
 
-def test_the_mode_is_checked_and_restored():
+def test_the_mode_is_checked_and_restored_and_reaches_worker_processes():
     before = native.mode()
     with pytest.raises(ValueError, match="one of auto, always, never"):
         native.use("fast")
+    assert native.mode() == before
     with native.use("never"):
+        assert native.mode() == "never" and os.environ["GRANMODEL_NATIVE_CODE"] == "never"
+        child = subprocess.run([sys.executable, "-c", "from granmodel.discretisation import native; "
+                                "print(native.mode())"], capture_output=True, text=True, timeout=120)
+        assert child.stdout.strip() == "never"  # a process started inside the block (a pool's worker)
+        with native.use("always"):
+            assert native.mode() == "always"
         assert native.mode() == "never"
+    assert native.mode() == before and os.environ["GRANMODEL_NATIVE_CODE"] == before
+    native.use("never")  # a plain call: for the rest of the process
+    try:
+        assert native.mode() == "never"
+    finally:
+        native.use(before)
     assert native.mode() == before
     bad = subprocess.run([sys.executable, "-c", "import granmodel"], capture_output=True, text=True, timeout=120,
                          env={**os.environ, "GRANMODEL_NATIVE_CODE": "sometimes"})
@@ -173,4 +212,18 @@ def test_a_pickled_numeric_function_loads_its_native_code_again(tmp_path, monkey
         before = num(xs, 2.0)[0]
         clone = pickle.loads(pickle.dumps(num))
         assert clone.native and clone.map_size == 4 and clone.shared == (1,)
-        assert np.array_equal(clone(xs, 2.0)[0], before)
+        assert np.array_equal(clone(xs, 2.0)[0], before) and clone.is_native
+    with native.use("never"):
+        assert not clone.is_native and np.array_equal(clone(xs, 2.0)[0], before)
+    # and in a new process, from the disk cache alone (no compiler: CC=false would fail)
+    script = textwrap.dedent("""
+        import pickle, sys
+        import numpy as np
+        num = pickle.loads(sys.stdin.buffer.read())
+        print(num.is_native, repr(float(num(np.linspace(0.1, 1.2, 12), 2.0)[0][5])))
+    """)
+    run = subprocess.run([sys.executable, "-c", script], input=pickle.dumps(num), capture_output=True,
+                         timeout=300, env={**os.environ, "GRANMODEL_CACHE_DIR": str(tmp_path), "CC": "false",
+                                           "GRANMODEL_NATIVE_CODE": "always"})
+    assert run.returncode == 0, run.stderr.decode()
+    assert run.stdout.decode().split() == ["True", repr(float(before[5]))]

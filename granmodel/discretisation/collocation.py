@@ -70,14 +70,22 @@ class NumericFunction:
 
     def _evaluated(self, current: str) -> ca.Function:
         """The Function that runs: native or not (mode ``current``), mapped or not."""
-        f = self._by_mode.get(current)
-        if f is None:
+        found = self._by_mode.get(current)
+        if found is None:
             f = native.compiled(self.function, current) if self.native else self.function
+            is_native = f is not self.function
             if self.map_size is not None:
                 reduce_in = [i in self.shared for i in range(f.n_in())]
                 f = f.map(self.map_size, reduce_in, [False] * f.n_out())
-            self._by_mode[current] = f
-        return f
+            found = self._by_mode[current] = (f, is_native)
+        return found[0]
+
+    @property
+    def is_native(self) -> bool:
+        """Whether the function runs as native code in the current mode (compiled or loaded on first ask)."""
+        current = native.mode() if self.native else "never"
+        self._evaluated(current)
+        return self._by_mode[current][1]
 
     def _state(self):
         current = native.mode() if self.native else "never"
@@ -244,25 +252,30 @@ class _Assembly:
     order: np.ndarray
     n_unknowns: int
 
-    def inlined(self, mesh) -> tuple:
+    def inlined(self, mesh, jacobian: bool = True) -> tuple:
         """The intervals' rows (r, nonzeros) and r alone as SX Functions of (X, p): the interval inlined N
-        times, its position and length constants."""
+        times, its position and length constants; with ``jacobian=False`` only r alone (as a 1-tuple)."""
         N = len(mesh) - 1
         Xs, ps = ca.SX.sym("X", self.n_unknowns), ca.SX.sym("p", self.interval.function.size1_in(3))
-        rows = [self.interval.function(Xs[self.interval_columns[i].tolist()], mesh[i], mesh[i + 1] - mesh[i], ps)
-                for i in range(N)]
+        args = [(Xs[self.interval_columns[i].tolist()], mesh[i], mesh[i + 1] - mesh[i], ps) for i in range(N)]
+        alone = ca.Function("intervals_r", [Xs, ps], [ca.vertcat(*[self.interval.residual(*a) for a in args])])
+        if not jacobian:
+            return (alone,)
+        rows = [self.interval.function(*a) for a in args]
         return (ca.Function("intervals", [Xs, ps], [ca.vertcat(*[r for r, _ in rows]), ca.vertcat(*[j for _, j in rows])]),
-                ca.Function("intervals_r", [Xs, ps], [ca.vertcat(*[r for r, _ in rows])]))
+                alone)
 
     def functions(self, model, mesh, in_row_order, current: str) -> tuple:
-        """(R alone, (R, the Jacobian's nonzeros in CSC order)) as NumericFunctions of (X, p), the intervals'
-        rows native code mapped over the intervals (``current`` not 'never') or the inlined SX graph."""
+        """(R alone, (R, the Jacobian's nonzeros in CSC order)) as NumericFunctions of (X, p), and whether the
+        intervals' rows in them are native code mapped over the intervals (``current`` not 'never' and the
+        interval compiled) or the inlined SX graph."""
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
         z_ends = X[self.end_columns.tolist()]
         r_ends, j_ends = self.ends.function(z_ends, p)
         both = native.compiled(self.interval.function, current)
         alone = native.compiled(self.interval.residual, current)
-        if both is self.interval.function or alone is self.interval.residual:  # the VM: the inlined graph
+        in_vm = both is self.interval.function or alone is self.interval.residual
+        if in_vm:  # the VM: the inlined graph
             intervals, intervals_r = self.inlined(mesh)
             r_intervals, j_intervals = intervals(X, p)
             r_alone = intervals_r(X, p)
@@ -277,7 +290,7 @@ class _Assembly:
         values = ca.vertcat(j_ends, j_intervals)[self.order.tolist()]
         R_alone = in_row_order(self.ends.residual(z_ends, p), r_alone)  # without the Jacobian's work
         return (NumericFunction(ca.Function("residual_values", [X, p], [R_alone])),
-                NumericFunction(ca.Function("jacobian_values", [X, p], [R, values])))
+                NumericFunction(ca.Function("jacobian_values", [X, p], [R, values])), not in_vm)
 
 
 class CollocationProblem:
@@ -336,11 +349,17 @@ class CollocationProblem:
         self.jacobian_nnz = len(row)
         self._assembly = _Assembly(interval, ends, interval_columns, end_columns, order, n)
         self._pieces = (scalar_ends.residual, end_columns)
-        self._numeric = {}  # mode -> (residual_values, jacobian_values): built on first use (_numeric_functions)
+        self._numeric = {}  # mode -> (residual_values, jacobian_values, native?): built on first use (_numeric_functions)
         self._numeric_functions(native.mode())
         self._rootfinders = {}
         self._matrices, self._matrices_lock = {}, threading.Lock()
         self.build_time = time.perf_counter() - t0
+
+    @property
+    def uses_native_code(self) -> bool:
+        """Whether Newton's residual and Jacobian run the intervals' rows as native code in the current mode
+        (:mod:`granmodel.discretisation.native`); built for that mode on first ask."""
+        return self._numeric_functions(native.mode())[2]
 
     def _numeric_functions(self, current: str) -> tuple:
         """The NumericFunctions Newton evaluates — R alone, and (R, the Jacobian's nonzeros in CSC order) —
@@ -364,7 +383,7 @@ class CollocationProblem:
         rootfinder).  Newton evaluates the mapped functions built above, with the same values."""
         ends_r, end_columns = self._pieces
         X, p = ca.SX.sym("X", self.n_unknowns), ca.SX.sym("p", self.model.parameters.size)
-        intervals_r = self._assembly.inlined(self.mesh)[1]
+        (intervals_r,) = self._assembly.inlined(self.mesh, jacobian=False)
         return SymbolicResidual(X, p, self._in_row_order(ends_r(X[end_columns.tolist()], p), intervals_r(X, p)))
 
     @cached_property

@@ -18,18 +18,22 @@ CasADi — so one compilation serves every mesh, refinement and parameter value,
 * ``-ffp-contract=off``: no fused multiply–adds, so the compiled code does the VM's operations in the VM's
   order (tests/test_native.py: residuals, Jacobians and summaries agree with the VM to round-off).
 
-The mode (:func:`mode`, :func:`use`): ``"auto"`` (default) compiles where a C compiler is found
-(``$CC``, else ``cc``, else ``gcc``) and falls back to the VM with one warning per function if compiling
-fails; ``"always"`` raises :class:`NativeCodeError` instead; ``"never"`` uses the VM only.  The mode
-changes how fast a result comes, never the result; it is read from ``$GRANMODEL_NATIVE_CODE`` at import
-and can be set in code with :func:`use` (also as a context manager).
+The mode (:func:`mode`, :func:`use`): ``"auto"`` (default) uses a cached library or compiles where a C
+compiler is found (``$CC``, else ``cc``, else ``gcc``), runs in the VM without one, and falls back to the
+VM with one warning per function if compiling or loading fails; ``"always"`` raises
+:class:`NativeCodeError` instead; ``"never"`` uses the VM only.  The mode changes how fast a result comes;
+the result only at round-off: a compiled function gives exactly the VM's values of the same function, but
+in the VM the intervals' rows are one graph with the mesh folded in as constants, which CasADi simplifies
+(anisotropic residual entries differ by up to 4e-14 relative).  It is read from ``$GRANMODEL_NATIVE_CODE``
+at import and set in code with :func:`use`, which also sets the variable, so that worker processes started
+afterwards (a process pool's) use the same mode; a Dask cluster's workers use their own environment's.
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import os
 import platform
+import shlex
 import shutil
 import subprocess
 import sys
@@ -58,7 +62,7 @@ def _mode_from_environment() -> str:
 
 
 _state = {"mode": _mode_from_environment()}
-_loaded: dict = {}  # key -> the loaded Function, or None where compiling failed (mode 'auto')
+_loaded: dict = {}  # key -> the loaded Function, or the error text where it failed (mode 'auto')
 _lock = threading.Lock()
 
 
@@ -67,30 +71,45 @@ def mode() -> str:
     return _state["mode"]
 
 
-class use(contextlib.ContextDecorator):
-    """Set the mode: ``native.use("never")`` for the rest of the process, or ``with native.use("never"):``
-    for a block (the previous mode is restored on leaving it)."""
+class _Restore:
+    """What :func:`use` returns: on leaving a ``with`` block, the mode before the call is set again."""
 
-    def __init__(self, new_mode: str):
-        if new_mode not in MODES:
-            raise ValueError(f"native code mode must be one of {', '.join(MODES)}, got {new_mode!r}")
-        self.previous = _state["mode"]
-        _state["mode"] = new_mode
+    def __init__(self, previous: str):
+        self.previous = previous
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
-        _state["mode"] = self.previous
+        _set(self.previous)
         return False
 
 
-def compiler() -> str | None:
-    """The C compiler used: ``$CC``, else ``cc``, else ``gcc`` on the PATH; None if there is none."""
-    cc = os.environ.get("CC")
+def _set(new_mode: str) -> None:
+    _state["mode"] = new_mode
+    os.environ["GRANMODEL_NATIVE_CODE"] = new_mode  # worker processes started from here use it too
+
+
+def use(new_mode: str) -> _Restore:
+    """Set the mode for the whole process (and the worker processes it starts: the environment variable is
+    set too), now: ``native.use("never")``; as ``with native.use("never"):`` the previous mode is set again on
+    leaving the block.  The mode is process-wide, not per thread: a block in one thread changes what the
+    others' next evaluations use (to round-off the same values, module docstring)."""
+    if new_mode not in MODES:
+        raise ValueError(f"native code mode must be one of {', '.join(MODES)}, got {new_mode!r}")
+    restore = _Restore(_state["mode"])
+    _set(new_mode)
+    return restore
+
+
+def compiler() -> list | None:
+    """The C compiler command: ``$CC`` (split as a shell would: ``ccache gcc`` works), else ``cc``, else
+    ``gcc`` on the PATH; None if there is none."""
+    cc = os.environ.get("CC", "").strip()
     if cc:
-        return shutil.which(cc) or cc
-    return shutil.which("cc") or shutil.which("gcc")
+        return shlex.split(cc)
+    found = shutil.which("cc") or shutil.which("gcc")
+    return None if found is None else [found]
 
 
 def cache_directory() -> Path:
@@ -111,7 +130,7 @@ def key(function: ca.Function) -> str:
     return digest.hexdigest()[:32]
 
 
-def _build(function: ca.Function, cc: str, library: Path) -> None:
+def _build(function: ca.Function, cc: list, library: Path) -> None:
     """Generate C for ``function`` and compile it into ``library`` (atomically: temporary name, then move)."""
     library.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=library.parent, prefix=".build-") as work:
@@ -120,10 +139,10 @@ def _build(function: ca.Function, cc: str, library: Path) -> None:
         generator.add(function)
         generator.generate(work + os.sep)
         target = Path(work) / f"{name}.so"
-        run = subprocess.run([cc, *FLAGS, str(Path(work) / f"{name}.c"), "-o", str(target), "-lm"],
+        run = subprocess.run([*cc, *FLAGS, str(Path(work) / f"{name}.c"), "-o", str(target), "-lm"],
                              capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
         if run.returncode != 0:
-            raise NativeCodeError(f"{cc} failed on {function.name()} (exit {run.returncode}): "
+            raise NativeCodeError(f"{' '.join(cc)} failed on {function.name()} (exit {run.returncode}): "
                                   f"{run.stderr.strip()[-2000:]}")
         os.replace(target, library)
 
@@ -142,33 +161,50 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
     current = mode() if current is None else current
     if current == "never" or not eligible(function):
         return function
-    cc = compiler()
-    if cc is None:
-        if current == "always":
-            raise NativeCodeError("native code mode 'always' but no C compiler found ($CC, cc, gcc)")
-        return function
     k = key(function)
     with _lock:
         if k in _loaded:
             loaded = _loaded[k]
-            if loaded is None and current == "always":
-                raise NativeCodeError(f"{function.name()} failed to compile earlier in this process")
-            return function if loaded is None else loaded
+            if isinstance(loaded, str):  # failed earlier in this process
+                if current == "always":
+                    raise NativeCodeError(loaded)
+                return function
+            return loaded
         library = cache_directory() / "native" / f"{k}.so"
         try:
-            if not library.exists():
-                _build(function, cc, library)
-            try:
-                loaded = ca.external(function.name(), str(library))
-            except RuntimeError:  # a damaged library: compiled again, once
-                _build(function, cc, library)
-                loaded = ca.external(function.name(), str(library))
+            loaded = _load(function, library)
         except (OSError, RuntimeError, subprocess.SubprocessError) as err:
+            message = f"native code for {function.name()}: {err}"
+            _loaded[k] = message
             if current == "always":
-                raise NativeCodeError(f"native code for {function.name()}: {err}") from err
-            warnings.warn(f"granmodel: {function.name()} runs in CasADi's virtual machine: native code "
-                          f"failed ({err})", RuntimeWarning, stacklevel=2)
-            _loaded[k] = None
+                raise NativeCodeError(message) from err
+            if not isinstance(err, _NoCompiler):  # no compiler at all is the documented VM case, not a fault
+                warnings.warn(f"granmodel: {function.name()} runs in CasADi's virtual machine: {message}",
+                              RuntimeWarning, stacklevel=2)
             return function
         _loaded[k] = loaded
         return loaded
+
+
+class _NoCompiler(NativeCodeError):
+    """No C compiler found (and no library in the cache)."""
+
+
+def _load(function: ca.Function, library: Path) -> ca.Function:
+    """The library of ``function`` loaded: from the cache if it is there and loads (no compiler needed), else
+    compiled (again, in place) first.  A library compiled here that does not load is deleted, so that the
+    next process does not load it again."""
+    if library.exists():
+        try:
+            return ca.external(function.name(), str(library))
+        except RuntimeError:
+            pass  # damaged: compiled again below
+    cc = compiler()
+    if cc is None:
+        raise _NoCompiler("no C compiler found ($CC, cc, gcc)")
+    _build(function, cc, library)
+    try:
+        return ca.external(function.name(), str(library))
+    except RuntimeError:
+        library.unlink(missing_ok=True)
+        raise
