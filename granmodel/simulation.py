@@ -173,7 +173,20 @@ class Simulation:
             return None
         if self._on_this_mesh(d):
             return d.unknowns
-        return self.model.warm_state(self, warm_start)
+        return self.model.warm_state(self, self.attached(warm_start))
+
+    def attached(self, solution: Solution) -> Solution:
+        """``solution`` with its model's evaluator: itself if it has one, else (a detached solution, e.g. a
+        grid row's start sent to a worker process) one rebuilt from its problem and unknowns, the evaluator
+        the pipeline built for it where it was solved, so that interpolating it onto another mesh gives the
+        same numbers in every process.  Left detached if its unknowns do not fit its problem's build."""
+        if solution.has_evaluator or solution.discrete is None:
+            return solution
+        source = Simulation(solution.problem, self.solver, self.cache)
+        if not (source._same_build(solution.discrete) and source._on_this_mesh(solution.discrete)):
+            return solution
+        return solution.with_evaluator(source.model.outputs(source.compiled, solution.discrete.unknowns, source.p,
+                                                            source.setup))
 
     def _guess_and_solve(self, mass_holdup: float | None = None, p=None) -> NewtonResult:
         """Damped Newton from the model's initial guess; a guess that cannot be built is a failed attempt

@@ -163,6 +163,17 @@ class Solution:
                         outputs_declared=(self.summary_outputs, self.profile_outputs))
 
     @property
+    def has_evaluator(self) -> bool:
+        """Whether the model's evaluator is attached (False for a :meth:`detached` solution)."""
+        return self.__outputs is not None
+
+    def with_evaluator(self, outputs) -> "Solution":
+        """This solution with the model's evaluator ``outputs`` attached again (a detached solution that came
+        from another process, its evaluator rebuilt from its problem and unknowns: ``Simulation.attached``)."""
+        return Solution(self.problem, self.model, dict(self.summary), self.solver, list(self.flags), outputs=outputs,
+                        discrete=self.discrete, outputs_declared=(self.summary_outputs, self.profile_outputs))
+
+    @property
     def state(self):
         """The collocation unknowns (None for a compact bed)."""
         return None if self.discrete is None else self.discrete.unknowns

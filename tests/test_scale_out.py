@@ -34,6 +34,22 @@ def test_a_process_pool_gives_the_serial_results(serial):
     _same(serial, grid_sweep(Problem.model_validate(FIG51), AXES, progress=False, workers=2))
 
 
+def test_a_row_that_changes_mesh_gives_the_serial_results_on_a_pool():
+    """A row whose start was refined (12 -> 64 intervals) and whose next points coarsen (40, 32): the worker
+    interpolates the detached start onto the new mesh through an evaluator rebuilt from its problem and
+    unknowns.  Before, the worker's rows failed ('a ... bed has no field to evaluate') where the serial run
+    converged."""
+    problem = Problem.model_validate({
+        "closure": "anisotropic", "particles": {"restitution": 0.9}, "bed": {"mass_holdup": 5},
+        "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
+        "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
+        "solver": {"mesh_intervals": 12}})
+    axes = {"vibration.theta_deg": [54.74], "vibration.phase_nt_deg": [0.0, 20.0, 40.0]}
+    serial_row = grid_sweep(problem, axes, progress=False)
+    assert [s.solver.mesh_intervals for s in serial_row.solutions] == [64, 40, 32]  # the case meant
+    _same(serial_row, grid_sweep(problem, axes, progress=False, workers=2))
+
+
 def test_dask_local_cluster_gives_the_serial_results(serial):
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
