@@ -182,8 +182,9 @@ class Simulation:
         same numbers in every process.  Left detached if its unknowns do not fit its problem's build."""
         if solution.has_evaluator or solution.discrete is None:
             return solution
-        source = Simulation(solution.problem, self.solver, self.cache)
-        if not (source._same_build(solution.discrete) and source._on_this_mesh(solution.discrete)):
+        source, d = Simulation(solution.problem, self.solver, self.cache), solution.discrete
+        if not (d.model == source.model_cls.name and d.structure == dict(source.model.structure)
+                and self._fits(d.unknowns, d.mesh, source.compiled)):
             return solution
         return solution.with_evaluator(source.model.outputs(source.compiled, solution.discrete.unknowns, source.p,
                                                             source.setup))
