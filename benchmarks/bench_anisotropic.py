@@ -8,7 +8,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from bench_isotropic import CONFIG, cold_and_warm, cold_and_warm_report, profile_table, timed, vm_sweep
+from bench_isotropic import (
+    CONFIG,
+    cold_and_warm,
+    cold_and_warm_report,
+    first_solve_compiling,
+    profile_table,
+    timed,
+    vm_sweep,
+)
 
 from granmodel import NewtonSolver, Problem, sweep
 from granmodel.io import atomic_write_json
@@ -47,6 +55,7 @@ def main() -> dict:
         "full_api_profile": profile_table(problem, thetas),
         "sweep50_full_api_vm_only_s": (vm_s := vm_sweep(problem, thetas)),
         "ratio_vm_only_over_native": vm_s / api_s,
+        **first_solve_compiling(problem),
         "notes": "warm re-solve: chord Newton from the previous solution, starting from the previous point's "
                  "LU factors as a sweep does (fresh_factors: factoring first); cold solve includes the "
                  "isotropic initial guess and the half-mesh error estimate (a second build); the full-API "

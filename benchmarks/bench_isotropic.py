@@ -62,6 +62,27 @@ def cold_and_warm(problem: Problem):
     return build_s, sim, cold_s, sol, (warm_s, cold_factors_s), res, thetas, params
 
 
+def first_solve_compiling(problem: Problem) -> dict:
+    """A cold build and solve in a new process with an empty native-code cache (what the first solve of a
+    model on a machine costs, compilation included) and the same with the cache filled by it."""
+    import os
+    import subprocess
+    import tempfile
+
+    script = ("import sys, time, json; from granmodel import Problem, solve; "
+              "p = Problem.model_validate(json.loads(sys.argv[1])); t0 = time.perf_counter(); s = solve(p); "
+              "print(time.perf_counter() - t0, s.converged)")
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "GRANMODEL_CACHE_DIR": cache}
+        for name in ("empty_cache", "filled_cache"):
+            run = subprocess.run([sys.executable, "-c", script, problem.model_dump_json()], env=env,
+                                 capture_output=True, text=True, check=True)
+            seconds, converged = run.stdout.split()
+            out[f"first_solve_{name}_s"] = float(seconds) if converged == "True" else float("nan")
+    return out
+
+
 def vm_sweep(problem: Problem, thetas) -> float:
     """The full-API sweep with native code off (CasADi's VM only), timed after one untimed run that builds
     the VM's functions: the same run's comparison for the native code's speed-up."""
@@ -120,6 +141,7 @@ def main() -> dict:
         "sweep50_full_api_s": api_s,
         "sweep50_full_api_failures": len(api.failures),
         "sweep50_full_api_vm_only_s": vm_s,
+        **first_solve_compiling(problem),
         "ratio_vm_only_over_native": vm_s / api_s,
         "sweep50_solve_bvp_tol1e-3_s": bvp_s,
         "sweep50_solve_bvp_failures": bvp_failures,
