@@ -8,6 +8,8 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import ClassVar
 
+import casadi as ca
+
 
 class RadialDistribution(ABC):
     """g_0(ν) with the packing limit ν_m at which it diverges.
@@ -44,4 +46,9 @@ class LunSavage(RadialDistribution):
     def g0(self, nu, free=None):
         if free is None:
             free = 1.0 - nu / self.packing_limit
-        return free ** (-2.5 * self.packing_limit)
+        exponent = -2.5 * self.packing_limit
+        if isinstance(free, (ca.SX, ca.MX)):
+            # the same power as exp(c log(1 − ν/ν_m)): its derivative reuses the exp and the log, where CasADi
+            # differentiates a power into a second power (two pow calls per point, each ~2x an exp)
+            return ca.exp(exponent * ca.log(free))
+        return free ** exponent
