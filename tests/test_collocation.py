@@ -162,7 +162,9 @@ def test_refinement_and_coarsening_follow_the_error_model():
         assert m <= n and (m == n or m % MESH_STEP == 0)
         assert est * (n / m) ** (2 * d) <= 1e-6 * (1 + 1e-12)  # predicted to meet the target
     assert coarsening(40, 5e-7, 1e-6, d) == 40 and coarsening(40, 1e-7, 1e-6, d) == 32
-    assert refinement(32, float("inf"), 1e-6, d) == 33 and coarsening(32, float("nan"), 1e-6, d) == 32
+    # an unavailable estimate predicts nothing: the mesh is doubled (to a multiple of MESH_STEP), not grown by one
+    assert refinement(32, float("inf"), 1e-6, d) == 64 and refinement(13, float("inf"), 1e-6, d) == 32
+    assert coarsening(32, float("nan"), 1e-6, d) == 32
 
 
 def test_an_under_resolved_mesh_is_refined_until_the_estimate_meets_the_target():

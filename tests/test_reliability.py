@@ -651,6 +651,9 @@ def test_the_deep_isotropic_bed_with_an_infinite_error_estimate_is_flagged_and_s
     monkeypatch.setattr(Simulation, "_error_estimate", lambda self, out, summary, *starts: (float("inf"), None))
     sol = solve(deep)
     assert sol.converged and sol.status == "flagged"
+    # an unavailable estimate predicts no mesh: doubled each time (32 -> 64 -> 128 -> 256), not grown by one
+    assert sol.solver.mesh_intervals == deep.solver.max_mesh_intervals == 256
+    assert sol.solver.message.count("mesh refined from") == 3, sol.solver.message
     sol.to_json(tmp_path / "deep.json")
     data = strict_loads((tmp_path / "deep.json").read_text())
     assert data["status"] == "flagged" and data["solver"]["error_estimate"] is None

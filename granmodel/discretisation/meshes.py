@@ -25,7 +25,12 @@ def intervals_for(n_intervals: int, estimate: float, target: float, order: int) 
 
 
 def refinement(n_intervals: int, estimate: float, target: float, degree: int) -> int:
-    """The intervals to re-solve on after an estimate above the target (more than ``n_intervals``)."""
+    """The intervals to re-solve on after an estimate above the target (more than ``n_intervals``).  An
+    unavailable estimate (infinite: the half-mesh solve did not converge) predicts nothing, so the mesh is
+    doubled (to a multiple of MESH_STEP): one more interval a time took a deep bed whose half-mesh solve
+    always failed through 224 builds and solves on its way to 256 intervals (94 s), doubling through three."""
+    if not math.isfinite(estimate):
+        return int(MESH_STEP * math.ceil(2 * n_intervals / MESH_STEP))
     return max(intervals_for(n_intervals, estimate, AIM * target, degree + 1), n_intervals + 1)
 
 
