@@ -19,33 +19,48 @@ class CompiledCache:
     def __init__(self, max_size: int = 48):
         self.max_size = max_size
         self._store: OrderedDict = OrderedDict()
+        self._models: OrderedDict = OrderedDict()  # one model instance per structure, shared by its meshes
         self.builds = 0
 
     def __len__(self) -> int:
         return len(self._store)
 
     def clear(self) -> None:
-        """Drop every stored build (the next ``get`` of each structure builds again)."""
+        """Drop every stored build and model (the next ``get`` of each structure builds again)."""
         self._store.clear()
+        self._models.clear()
+
+    @staticmethod
+    def _remember(store: OrderedDict, key, value, max_size: int) -> None:
+        store[key] = value
+        if len(store) > max_size:
+            store.popitem(last=False)
 
     def get(self, model_cls, problem, n_nodes: int, n_intervals: int | None = None):
-        """The model instance and compiled problem for ``problem``'s structure (built on first use)."""
+        """The model instance and compiled problem for ``problem``'s structure (built on first use).  The
+        model instance is one per structure, shared by the builds on every mesh of it (a refinement, the
+        error estimate's half mesh, a sweep's coarsening), so that the model's own CasADi functions (local
+        formulas, summaries, the pieces of the collocation rows) are built once, not once per mesh."""
         spec, opts = problem.closure, problem.solver
         n_intervals = opts.mesh_intervals if n_intervals is None else n_intervals
         structure = model_cls.structure_of(problem)
-        key = (model_cls.name, spec.name, spec.radial_distribution, spec.packing_limit, problem.boundary.kind,
-               n_intervals, opts.degree, opts.mesh_grading, n_nodes, structure)
+        model_key = (model_cls.name, spec.name, spec.radial_distribution, spec.packing_limit,
+                     problem.boundary.kind, n_nodes, structure)
+        key = model_key + (n_intervals, opts.degree, opts.mesh_grading)
         if key in self._store:
             self._store.move_to_end(key)
             return self._store[key]
-        radial = registry.radial_distributions[spec.radial_distribution](spec.packing_limit)
-        closure = registry.closures[spec.name](radial)
-        model = model_cls(closure, registry.boundaries[problem.boundary.kind], n_nodes, structure)
+        model = self._models.get(model_key)
+        if model is None:
+            radial = registry.radial_distributions[spec.radial_distribution](spec.packing_limit)
+            closure = registry.closures[spec.name](radial)
+            model = model_cls(closure, registry.boundaries[problem.boundary.kind], n_nodes, structure)
+        else:
+            self._models.move_to_end(model_key)
+        self._remember(self._models, model_key, model, self.max_size)
         compiled = CollocationProblem(model, n_intervals, opts.degree, model.mesh(n_intervals, opts.mesh_grading))
         self.builds += 1
-        self._store[key] = (model, compiled)
-        if len(self._store) > self.max_size:
-            self._store.popitem(last=False)
+        self._remember(self._store, key, (model, compiled), self.max_size)
         return model, compiled
 
 

@@ -31,8 +31,9 @@ from __future__ import annotations
 
 import threading
 import time
+import weakref
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -158,8 +159,10 @@ class EndRows:
     top_sizes: dict
 
 
+@lru_cache(maxsize=None)
 def legendre_tableau(degree: int):
-    """Collocation points τ_1..τ_d, derivative matrix C[k, j] = ℓ_k'(τ_j) and end weights ℓ_k(1)."""
+    """Collocation points τ_1..τ_d, derivative matrix C[k, j] = ℓ_k'(τ_j) and end weights ℓ_k(1) (computed once
+    per degree; read-only arrays)."""
     tau = np.append(0.0, ca.collocation_points(degree, "legendre"))
     C = np.zeros((degree + 1, degree + 1))
     D = np.zeros(degree + 1)
@@ -171,6 +174,8 @@ def legendre_tableau(degree: int):
         D[k] = coeff(1.0)
         deriv = np.polyder(coeff)
         C[k] = deriv(tau)
+    for array in (tau, C, D):
+        array.flags.writeable = False
     return tau, C, D
 
 
@@ -240,6 +245,28 @@ def ends_function(model, x_base: float, x_top: float, symbols=ca.SX, sparsity: c
     return EndRows(ca.Function("ends", [z, p], [r, nonzeros]), ca.Function("ends_r", [z, p], [r]), sparsity, *sizes)
 
 
+_ROWS = weakref.WeakKeyDictionary()  # model -> {(degree, x_base, x_top): its rows' functions} (_rows)
+_ROWS_LOCK = threading.Lock()
+
+
+def _rows(model, tau, C, D, x_base: float, x_top: float) -> tuple:
+    """(one interval's rows, the ends' rows in scalar form — the exact pattern and the symbolic graph's —, the
+    ends' rows Newton evaluates: the scalar ones or, where the model declares ``vectorised_ends``, the MX
+    build), built once per model instance, degree and end coordinates: they do not depend on the mesh, so
+    every mesh of a model (refinements, the half mesh) shares them."""
+    key = (len(tau) - 1, x_base, x_top)
+    with _ROWS_LOCK:
+        found = _ROWS.get(model, {}).get(key)
+    if found is None:
+        interval = interval_function(model, tau, C, D)
+        scalar_ends = ends_function(model, x_base, x_top)
+        ends = ends_function(model, x_base, x_top, ca.MX, scalar_ends.sparsity) if model.vectorised_ends else scalar_ends
+        found = (interval, scalar_ends, ends)
+        with _ROWS_LOCK:
+            _ROWS.setdefault(model, {})[key] = found
+    return found
+
+
 @dataclass(frozen=True)
 class _Assembly:
     """What R and its Jacobian are assembled from: one interval's rows, the ends' rows, the columns of X each
@@ -307,10 +334,7 @@ class CollocationProblem:
         self.fast_method = model.fast_method
         self.tau, C, D = legendre_tableau(degree)
         ns, na, N = self.n_states, self.n_algebraic, n_intervals
-        interval = interval_function(model, self.tau, C, D)
-        scalar_ends = ends_function(model, self.mesh[0], self.mesh[-1])  # the exact pattern; the symbolic graph's
-        ends = (ends_function(model, self.mesh[0], self.mesh[-1], ca.MX, scalar_ends.sparsity)
-                if model.vectorised_ends else scalar_ends)
+        interval, scalar_ends, ends = _rows(model, self.tau, C, D, float(self.mesh[0]), float(self.mesh[-1]))
         base, top = ends.base_sizes, ends.top_sizes
         self.n_unknowns = n = N * self._stride + ns + 2 * nb
         pos = self.positions

@@ -64,6 +64,8 @@ def _mode_from_environment() -> str:
 _state = {"mode": _mode_from_environment()}
 _loaded: dict = {}  # key -> the loaded Function, or the error text where it failed (mode 'auto')
 _lock = threading.Lock()
+_keys: dict = {}  # id(function) -> (function, its key): each function object serialised once (compiled)
+KEYS_KEPT = 1024
 
 
 def mode() -> str:
@@ -161,7 +163,16 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
     current = mode() if current is None else current
     if current == "never" or not eligible(function):
         return function
-    k = key(function)
+    with _lock:
+        known = _keys.get(id(function))
+    if known is not None and known[0] is function:
+        k = known[1]
+    else:  # serialising a function for its key costs ms: once per function object
+        k = key(function)
+        with _lock:
+            _keys[id(function)] = (function, k)  # the function kept, so that its id is not reused
+            while len(_keys) > KEYS_KEPT:
+                _keys.pop(next(iter(_keys)))
     with _lock:
         if k in _loaded:
             loaded = _loaded[k]

@@ -27,6 +27,7 @@ M and F, D once χ is eliminated, leaving
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from functools import cached_property
 from math import pi, sqrt
 
@@ -48,6 +49,7 @@ BASE_OUTPUTS = ("u", "q0", "M", "F", "D")  # base_function's outputs, in order
 GUESS_POINTS = 101  # the cold guess's dissipation integral (x = 1 − s², s uniform); 401 gave the same iterations
 GUESS_XTOL = 1e-4  # its base temperature's tolerance in ln w, far below the isothermal guess's own error
 LOGIT_NEWTON_STEPS = 3  # after the bisection of logit_from_pressure
+COMPILED_SUMMARIES_KEPT = 8  # compiled summaries kept, one per mesh, most recent first (compiled_summary)
 
 
 class IsotropicFreeSurface(Model):
@@ -259,13 +261,21 @@ class IsotropicFreeSurface(Model):
         if type(self).compiled_summary is IsotropicFreeSurface.compiled_summary and type(self) is not IsotropicFreeSurface:
             return None
         f = self._functions
-        if "peak" not in f:
+        if "height" not in f:
             f["height"] = point_function(self, ("h",))
-            f["peak"] = peak_function(self, compiled.degree, compiled.tau)
-        cached = f.get("summary")
+        if ("peak", compiled.degree) not in f:
+            f["peak", compiled.degree] = peak_function(self, compiled.degree, compiled.tau)
+        # one summary per compiled mesh (the model serves every mesh of its structure: a sweep alternates the
+        # fine and the half mesh), the most recent few kept
+        summaries = f.setdefault("summaries", OrderedDict())
+        cached = summaries.get(id(compiled))
         if cached is None or cached.compiled is not compiled:
-            cached = IsotropicCompiledSummary(self, compiled, self.local_function(), f["height"], f["peak"])
-            self._functions["summary"] = cached
+            cached = IsotropicCompiledSummary(self, compiled, self.local_function(), f["height"],
+                                              f["peak", compiled.degree])
+            summaries[id(compiled)] = cached
+            while len(summaries) > COMPILED_SUMMARIES_KEPT:
+                summaries.popitem(last=False)
+        summaries.move_to_end(id(compiled))
         return cached
 
     def _dissipation_profile(self, x, w, m_t, e):
