@@ -58,3 +58,21 @@ def test_the_isotropic_compiled_summary_follows_the_mesh_it_is_asked_for():
     assert model.compiled_summary(sim.compiled) is fine_summary and fine_summary.compiled is sim.compiled
     x = np.asarray(sim.solve().discrete.unknowns)
     assert model.compiled_summary(sim.compiled)(x, sim.p, lambda: None)["beta"] > 0
+
+
+@pytest.mark.parametrize("change", [("solver.degree", 4), ("solver.degree", 6), ("solver.mesh_grading", 1.5)])
+def test_another_degree_or_grading_on_a_shared_model_gives_a_fresh_caches_answer(change):
+    """The model key holds neither the collocation degree nor the mesh grading: on a model already built for
+    degree 5 (its rows, its summary's peak function), a solve at another degree or grading is the one a fresh
+    cache gives, bit for bit (the rows and the peak function are keyed by degree)."""
+    shared = CompiledCache()
+    base = _problem("isotropic")
+    Simulation(base, cache=shared).solve()
+    other = base.replace(*change)
+    sim = Simulation(other, cache=shared)
+    assert sim.model is shared.get(registry.models["isotropic"], base, sim.setup.n_nodes)[0]
+    warm, fresh = sim.solve(), Simulation(other, cache=CompiledCache()).solve()
+    assert warm.converged and fresh.converged and warm.solver.degree == other.solver.degree
+    for key, value in fresh.summary.items():
+        assert warm.summary[key] == value, key
+    assert warm.solver.error_estimate == fresh.solver.error_estimate

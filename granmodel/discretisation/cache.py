@@ -49,6 +49,8 @@ class CompiledCache:
         key = model_key + (n_intervals, opts.degree, opts.mesh_grading)
         if key in self._store:
             self._store.move_to_end(key)
+            if model_key in self._models:
+                self._models.move_to_end(model_key)  # a structure in use is not evicted before its builds
             return self._store[key]
         model = self._models.get(model_key)
         if model is None:

@@ -40,6 +40,7 @@ import sys
 import tempfile
 import threading
 import warnings
+import weakref
 from pathlib import Path
 
 import casadi as ca
@@ -64,8 +65,7 @@ def _mode_from_environment() -> str:
 _state = {"mode": _mode_from_environment()}
 _loaded: dict = {}  # key -> the loaded Function, or the error text where it failed (mode 'auto')
 _lock = threading.Lock()
-_keys: dict = {}  # id(function) -> (function, its key): each function object serialised once (compiled)
-KEYS_KEPT = 1024
+_keys = weakref.WeakKeyDictionary()  # function -> its key: each function object serialised once (compiled)
 
 
 def mode() -> str:
@@ -164,15 +164,11 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
     if current == "never" or not eligible(function):
         return function
     with _lock:
-        known = _keys.get(id(function))
-    if known is not None and known[0] is function:
-        k = known[1]
-    else:  # serialising a function for its key costs ms: once per function object
+        k = _keys.get(function)
+    if k is None:  # serialising a function for its key costs ms: once per function object
         k = key(function)
         with _lock:
-            _keys[id(function)] = (function, k)  # the function kept, so that its id is not reused
-            while len(_keys) > KEYS_KEPT:
-                _keys.pop(next(iter(_keys)))
+            _keys[function] = k
     with _lock:
         if k in _loaded:
             loaded = _loaded[k]

@@ -30,6 +30,7 @@ the mass above ζ_top, a fraction e^{−ζ_top}, carries the same constant field
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from functools import cached_property
 
 import casadi as ca
@@ -42,6 +43,7 @@ from granmodel.discretisation.collocation import NumericFunction
 from granmodel.discretisation.meshes import zeta_mesh
 from granmodel.errors import NotConvergedError
 from granmodel.layout import NamedLayout, deviator_from_pairs, trace_and_deviator
+from granmodel.memo import recall
 from granmodel.models.anisotropic import components as comp
 from granmodel.models.anisotropic.outputs import KHAT, PROFILES, SUMMARY, AnisotropicOutputs
 from granmodel.models.base import Coordinate, Model
@@ -57,6 +59,7 @@ VELOCITY_FLOOR = 1e-3  # the error estimate measures u below 1e-3 T^½(0) (mass 
 ERROR_KEYS = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta", "T_n_base", "T_t_base",
               "T_tau_base", "T_n_top", "T_t_top", "T_tau_top")
 VELOCITY_KEYS = ("u_t_base", "u_t_top", "u_tau_base", "u_tau_top", "mass_flow_t", "mass_flow_tau")
+SIZES_KEPT = 32  # mapped local functions kept, one per (function, point count): mapped, mapped_values
 DEEPENING = 10.0  # the truncation deepens by this while the bed at ζ_top is denser than the top definition
 
 
@@ -78,7 +81,7 @@ class AnisotropicFreeSurface(Model):
         super().__init__(closure, boundary_cls, n_nodes, structure)
         self.zeta_top = float(self.structure["zeta_top"])
         self._local, self.normal_stress, refine = self._local_function()
-        self._functions, self._mapped = {"local": self._local, "refine_logit": refine}, {}
+        self._functions, self._mapped = {"local": self._local, "refine_logit": refine}, OrderedDict()
 
     @classmethod
     def structure_of(cls, problem) -> tuple:
@@ -120,16 +123,13 @@ class AnisotropicFreeSurface(Model):
 
     def mapped(self, name: str, n: int) -> ca.Function:
         """The local function ('local') or two Newton steps for λ on P_33 ('refine_logit') mapped over
-        n points, built once per n."""
-        if (name, n) not in self._mapped:
-            self._mapped[name, n] = self._functions[name].map(n)
-        return self._mapped[name, n]
+        n points, built once per n (the most recent SIZES_KEPT kept)."""
+        return recall(self._mapped, (name, n), lambda: self._functions[name].map(n), SIZES_KEPT)
 
     def mapped_values(self, name: str, n: int) -> NumericFunction:
         """:meth:`mapped` for numbers: numpy in and out without DM conversions (the evaluator's batches)."""
-        if (name, n, "numeric") not in self._mapped:
-            self._mapped[name, n, "numeric"] = NumericFunction(self._functions[name], native=True, map_size=n)
-        return self._mapped[name, n, "numeric"]
+        return recall(self._mapped, (name, n, "numeric"),
+                      lambda: NumericFunction(self._functions[name], native=True, map_size=n), SIZES_KEPT)
 
     def _local_function(self):
         """(ζ, y, λ, [m_t, e, cos Φ, sin Φ]) ↦ (du/dz (2), d(w, K̂)/dz (6), dq/dz (6), h): built once;

@@ -40,6 +40,7 @@ from granmodel.boundaries import options as wall_options
 from granmodel.discretisation.collocation import NumericFunction
 from granmodel.discretisation.meshes import mass_mesh
 from granmodel.layout import NamedLayout
+from granmodel.memo import recall
 from granmodel.models.base import Coordinate, Model, ModelMismatchError
 from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
 from granmodel.models.isotropic.compiled_summary import IsotropicCompiledSummary, peak_function, point_function
@@ -50,6 +51,7 @@ GUESS_POINTS = 101  # the cold guess's dissipation integral (x = 1 − s², s un
 GUESS_XTOL = 1e-4  # its base temperature's tolerance in ln w, far below the isothermal guess's own error
 LOGIT_NEWTON_STEPS = 3  # after the bisection of logit_from_pressure
 COMPILED_SUMMARIES_KEPT = 8  # compiled summaries kept, one per mesh, most recent first (compiled_summary)
+SIZES_KEPT = 32  # refined_logit_values' mapped functions kept, one per point count
 
 
 class IsotropicFreeSurface(Model):
@@ -248,10 +250,11 @@ class IsotropicFreeSurface(Model):
         """(y, a, x, m_t, e) ↦ λ refined on p(ν, T) = m_t(1 − x) at n points (the states y and λ a interpolated
         there, point by point; m_t and e once): :func:`compiled_summary.point_function`'s four Newton steps,
         as native code where available; built once per n."""
-        if ("lam", n) not in self._functions:
-            self._functions["lam", n] = NumericFunction(point_function(self, ("lam",)), native=True, map_size=n,
-                                                        shared=(3, 4))
-        return self._functions["lam", n]
+        f = self._functions
+        if "lam" not in f:
+            f["lam"] = point_function(self, ("lam",))
+        return recall(f.setdefault("lam_by_size", OrderedDict()), n,
+                      lambda: NumericFunction(f["lam"], native=True, map_size=n, shared=(3, 4)), SIZES_KEPT)
 
     def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
         """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);
@@ -267,16 +270,10 @@ class IsotropicFreeSurface(Model):
             f["peak", compiled.degree] = peak_function(self, compiled.degree, compiled.tau)
         # one summary per compiled mesh (the model serves every mesh of its structure: a sweep alternates the
         # fine and the half mesh), the most recent few kept
-        summaries = f.setdefault("summaries", OrderedDict())
-        cached = summaries.get(id(compiled))
-        if cached is None or cached.compiled is not compiled:
-            cached = IsotropicCompiledSummary(self, compiled, self.local_function(), f["height"],
-                                              f["peak", compiled.degree])
-            summaries[id(compiled)] = cached
-            while len(summaries) > COMPILED_SUMMARIES_KEPT:
-                summaries.popitem(last=False)
-        summaries.move_to_end(id(compiled))
-        return cached
+        return recall(f.setdefault("summaries", OrderedDict()), id(compiled),
+                      lambda: IsotropicCompiledSummary(self, compiled, self.local_function(), f["height"],
+                                                       f["peak", compiled.degree]),
+                      COMPILED_SUMMARIES_KEPT, valid=lambda summary: summary.compiled is compiled)
 
     def _dissipation_profile(self, x, w, m_t, e):
         inside = x < 1.0
