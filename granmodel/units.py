@@ -21,15 +21,32 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass
 from fractions import Fraction
-
-import pint
+from typing import TYPE_CHECKING
 
 from granmodel.errors import InputError
 
-ureg = pint.get_application_registry()
-Quantity = ureg.Quantity
+if TYPE_CHECKING:
+    import pint
+
+
+def _ureg():
+    """pint's application registry, imported on first use: pint (and what it imports) adds ~0.4 s to
+    ``import granmodel``, which a solve given plain numbers never needs."""
+    import pint
+
+    return pint.get_application_registry()
+
+
+def __getattr__(name: str):
+    """``ureg`` (pint's application registry) and ``Quantity`` (its Quantity class), made on first use."""
+    if name == "ureg":
+        return _ureg()
+    if name == "Quantity":
+        return _ureg().Quantity
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 #: The symbols a scale string may use, with the SI unit each stands for.
 BASE_SYMBOLS = {"σ": "m", "g": "m/s**2", "ρ_p": "kg/m**3"}
@@ -133,7 +150,7 @@ def parse_scale(scale: str) -> dict:
 def preferred_unit(dimensionality) -> str | None:
     """The unit of :data:`PREFERRED_UNITS` with this dimensionality (None: none listed)."""
     for unit in PREFERRED_UNITS:
-        if ureg.Unit(unit).dimensionality == dimensionality:
+        if _ureg().Unit(unit).dimensionality == dimensionality:
             return unit
     return None
 
@@ -145,11 +162,11 @@ def si_unit(scale: str) -> str:
     powers = parse_scale(scale)
     if not any(powers.values()):
         return ""
-    unit = ureg.Unit("dimensionless")
+    unit = _ureg().Unit("dimensionless")
     for sym, p in powers.items():
-        unit = unit * ureg.Unit(BASE_SYMBOLS[sym]) ** float(p)
+        unit = unit * _ureg().Unit(BASE_SYMBOLS[sym]) ** float(p)
     target = preferred_unit(unit.dimensionality)
-    return f"{ureg.Unit(target) if target else unit:~P}"
+    return f"{_ureg().Unit(target) if target else unit:~P}"
 
 
 @dataclass(frozen=True)
@@ -171,13 +188,13 @@ class Scales:
     def unit_quantity(self, scale: str) -> pint.Quantity:
         """One unit of ``scale`` as a pint Quantity in the preferred SI unit (e.g. (σg)^½ = 0.14 m/s)."""
         if scale.strip() == DEGREE:
-            return Quantity(1.0, "degree")
+            return _ureg().Quantity(1.0, "degree")
         powers = parse_scale(scale)
         if powers["ρ_p"] and self.density_kg_m3 is None:
             raise UnitsUnavailable(f"a quantity in {scale} needs the material density: set particles.density_kg_m3")
-        values = {"σ": Quantity(self.diameter_m, "m"), "g": Quantity(self.gravity_m_s2, "m/s**2"),
-                  "ρ_p": Quantity(self.density_kg_m3 or 1.0, "kg/m**3")}
-        q = Quantity(1.0)
+        values = {"σ": _ureg().Quantity(self.diameter_m, "m"), "g": _ureg().Quantity(self.gravity_m_s2, "m/s**2"),
+                  "ρ_p": _ureg().Quantity(self.density_kg_m3 or 1.0, "kg/m**3")}
+        q = _ureg().Quantity(1.0)
         for sym, p in powers.items():
             if p:
                 q = q * values[sym] ** float(p)
@@ -200,12 +217,16 @@ def dimensional(value, unit: str, field: str = "") -> float:
     """``value`` (a number, already in ``unit``, or a string with units such as '2 mm', or a pint
     Quantity) as a number in ``unit``; :class:`ValueError` naming ``field`` (when given) and the expected
     dimension.  Anything else is returned unchanged for the caller's own number checks."""
-    expected = ureg.Unit(unit)
+    if not isinstance(value, str) and "pint" not in sys.modules:
+        return value  # not a Quantity (pint was never imported): the caller's number checks
+    import pint
+
+    expected = _ureg().Unit(unit)
     what = f"{field} " if field else ""
     example = {"m": "'2 mm'", "Hz": "'40 Hz'", "m/s**2": "'9.81 m/s^2'", "kg/m**3": "'2500 kg/m^3'"}.get(unit, "")
     if isinstance(value, str):
         try:
-            value = Quantity(value)
+            value = _ureg().Quantity(value)
         except (pint.errors.PintError, ValueError, TypeError, AttributeError, SyntaxError, KeyError) as exc:
             raise ValueError(f"{what}expects a {_dimension_name(expected)}: a number in {expected:~P} or a "
                              f"quantity such as {example or unit}; cannot read '{value}' ({exc})") from None
@@ -227,12 +248,12 @@ ANGLE_UNITS = frozenset({"radian", "degree", "turn", "revolutions_per_minute", "
 
 
 def _dimension_name(unit) -> str:
-    dim = ureg.Unit(unit).dimensionality
-    names = {ureg.Unit("m").dimensionality: "length", ureg.Unit("Hz").dimensionality: "frequency",
-             ureg.Unit("m/s**2").dimensionality: "acceleration", ureg.Unit("kg/m**3").dimensionality: "density",
-             ureg.Unit("kg/m**2").dimensionality: "mass per unit area", ureg.Unit("kg").dimensionality: "mass",
-             ureg.Unit("s").dimensionality: "time", ureg.Unit("m/s").dimensionality: "velocity",
-             ureg.Unit("m**2").dimensionality: "area"}
+    dim = _ureg().Unit(unit).dimensionality
+    names = {_ureg().Unit("m").dimensionality: "length", _ureg().Unit("Hz").dimensionality: "frequency",
+             _ureg().Unit("m/s**2").dimensionality: "acceleration", _ureg().Unit("kg/m**3").dimensionality: "density",
+             _ureg().Unit("kg/m**2").dimensionality: "mass per unit area", _ureg().Unit("kg").dimensionality: "mass",
+             _ureg().Unit("s").dimensionality: "time", _ureg().Unit("m/s").dimensionality: "velocity",
+             _ureg().Unit("m**2").dimensionality: "area"}
     return names.get(dim, str(dim) if dim else "dimensionless number")
 
 
