@@ -379,3 +379,16 @@ def test_a_missing_optional_part_and_a_failed_run_are_not_internal_errors():
     assert code == EXIT_INPUT and "pip install" in message and "internal" not in message and "extra" in hint
     code, message, _ = _classify(GranmodelError("the MPI run on 2 ranks failed (mpiexec exit code 1)"))
     assert code == EXIT_FLAGGED and "internal" not in message
+
+
+def test_importing_and_solving_with_plain_numbers_leaves_pint_unimported():
+    """pint (and the dask it imports) is ~0.5 s of a process's start: loaded only where a quantity string,
+    a Quantity or an SI result needs it."""
+    script = ("import sys; from granmodel import Problem, solve; "
+              "p = Problem.model_validate({'closure': 'isotropic', 'particles': {'restitution': 0.9}, "
+              "'bed': {'mass_holdup': 5}, 'boundary': {'kind': 'square', 'spacing_t': 0.22, 'size_ratio': 1, "
+              "'restitution': 0.9}, 'vibration': {'energy': 4, 'theta_deg': 54.74}}); "
+              "s = solve(p); assert s.converged; print('pint' in sys.modules)")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "False"
