@@ -149,8 +149,9 @@ def parse_scale(scale: str) -> dict:
 
 def preferred_unit(dimensionality) -> str | None:
     """The unit of :data:`PREFERRED_UNITS` with this dimensionality (None: none listed)."""
+    ureg = _ureg()
     for unit in PREFERRED_UNITS:
-        if _ureg().Unit(unit).dimensionality == dimensionality:
+        if ureg.Unit(unit).dimensionality == dimensionality:
             return unit
     return None
 
@@ -162,11 +163,12 @@ def si_unit(scale: str) -> str:
     powers = parse_scale(scale)
     if not any(powers.values()):
         return ""
-    unit = _ureg().Unit("dimensionless")
+    ureg = _ureg()
+    unit = ureg.Unit("dimensionless")
     for sym, p in powers.items():
-        unit = unit * _ureg().Unit(BASE_SYMBOLS[sym]) ** float(p)
+        unit = unit * ureg.Unit(BASE_SYMBOLS[sym]) ** float(p)
     target = preferred_unit(unit.dimensionality)
-    return f"{_ureg().Unit(target) if target else unit:~P}"
+    return f"{ureg.Unit(target) if target else unit:~P}"
 
 
 @dataclass(frozen=True)
@@ -187,14 +189,15 @@ class Scales:
 
     def unit_quantity(self, scale: str) -> pint.Quantity:
         """One unit of ``scale`` as a pint Quantity in the preferred SI unit (e.g. (σg)^½ = 0.14 m/s)."""
+        Q = _ureg().Quantity
         if scale.strip() == DEGREE:
-            return _ureg().Quantity(1.0, "degree")
+            return Q(1.0, "degree")
         powers = parse_scale(scale)
         if powers["ρ_p"] and self.density_kg_m3 is None:
             raise UnitsUnavailable(f"a quantity in {scale} needs the material density: set particles.density_kg_m3")
-        values = {"σ": _ureg().Quantity(self.diameter_m, "m"), "g": _ureg().Quantity(self.gravity_m_s2, "m/s**2"),
-                  "ρ_p": _ureg().Quantity(self.density_kg_m3 or 1.0, "kg/m**3")}
-        q = _ureg().Quantity(1.0)
+        values = {"σ": Q(self.diameter_m, "m"), "g": Q(self.gravity_m_s2, "m/s**2"),
+                  "ρ_p": Q(self.density_kg_m3 or 1.0, "kg/m**3")}
+        q = Q(1.0)
         for sym, p in powers.items():
             if p:
                 q = q * values[sym] ** float(p)
@@ -221,12 +224,13 @@ def dimensional(value, unit: str, field: str = "") -> float:
         return value  # not a Quantity (pint was never imported): the caller's number checks
     import pint
 
-    expected = _ureg().Unit(unit)
+    ureg = _ureg()
+    expected = ureg.Unit(unit)
     what = f"{field} " if field else ""
     example = {"m": "'2 mm'", "Hz": "'40 Hz'", "m/s**2": "'9.81 m/s^2'", "kg/m**3": "'2500 kg/m^3'"}.get(unit, "")
     if isinstance(value, str):
         try:
-            value = _ureg().Quantity(value)
+            value = ureg.Quantity(value)
         except (pint.errors.PintError, ValueError, TypeError, AttributeError, SyntaxError, KeyError) as exc:
             raise ValueError(f"{what}expects a {_dimension_name(expected)}: a number in {expected:~P} or a "
                              f"quantity such as {example or unit}; cannot read '{value}' ({exc})") from None
@@ -248,12 +252,13 @@ ANGLE_UNITS = frozenset({"radian", "degree", "turn", "revolutions_per_minute", "
 
 
 def _dimension_name(unit) -> str:
-    dim = _ureg().Unit(unit).dimensionality
-    names = {_ureg().Unit("m").dimensionality: "length", _ureg().Unit("Hz").dimensionality: "frequency",
-             _ureg().Unit("m/s**2").dimensionality: "acceleration", _ureg().Unit("kg/m**3").dimensionality: "density",
-             _ureg().Unit("kg/m**2").dimensionality: "mass per unit area", _ureg().Unit("kg").dimensionality: "mass",
-             _ureg().Unit("s").dimensionality: "time", _ureg().Unit("m/s").dimensionality: "velocity",
-             _ureg().Unit("m**2").dimensionality: "area"}
+    ureg = _ureg()
+    dim = ureg.Unit(unit).dimensionality
+    names = {ureg.Unit("m").dimensionality: "length", ureg.Unit("Hz").dimensionality: "frequency",
+             ureg.Unit("m/s**2").dimensionality: "acceleration", ureg.Unit("kg/m**3").dimensionality: "density",
+             ureg.Unit("kg/m**2").dimensionality: "mass per unit area", ureg.Unit("kg").dimensionality: "mass",
+             ureg.Unit("s").dimensionality: "time", ureg.Unit("m/s").dimensionality: "velocity",
+             ureg.Unit("m**2").dimensionality: "area"}
     return names.get(dim, str(dim) if dim else "dimensionless number")
 
 

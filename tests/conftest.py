@@ -31,6 +31,14 @@ settings.register_profile("deep", max_examples=BUDGETS["deep"]["unit"], deadline
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 FIG51 = load_mapping(Path(str(files("granmodel") / "data" / "default.yaml")))  # the Fig 5.1/5.2 case
+# the benchmarks' driven case (θ = 54.74°, E = 4, square array Δ = .22, ξ_nt = 0: the floor conveys along t)
+DRIVEN = {
+    "closure": "isotropic",
+    "particles": {"restitution": 0.9},
+    "bed": {"mass_holdup": 5},
+    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
+    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
+}
 
 
 def budget(kind: str) -> int:

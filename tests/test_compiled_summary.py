@@ -11,14 +11,8 @@ import pytest
 
 from granmodel import Problem, Simulation
 from granmodel.models.isotropic import compiled_summary as iso_compiled
+from tests.conftest import DRIVEN
 
-DRIVEN = {
-    "closure": "isotropic",
-    "particles": {"restitution": 0.9},
-    "bed": {"mass_holdup": 5},
-    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
-    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
-}
 CASES = {
     "driven": {},
     "shallow": {"bed.mass_holdup": 0.5},

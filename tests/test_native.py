@@ -18,14 +18,8 @@ import pytest
 from granmodel import Problem, Simulation
 from granmodel.discretisation import native
 from granmodel.discretisation.collocation import NumericFunction
+from tests.conftest import DRIVEN
 
-DRIVEN = {
-    "closure": "isotropic",
-    "particles": {"restitution": 0.9},
-    "bed": {"mass_holdup": 5},
-    "boundary": {"kind": "square", "spacing_t": 0.22, "size_ratio": 1, "restitution": 0.9},
-    "vibration": {"energy": 4, "theta_deg": 54.74, "phi_deg": 0, "phase_nt_deg": 0},
-}
 needs_compiler = pytest.mark.skipif(native.compiler() is None, reason="no C compiler: native code not testable")
 
 

@@ -11,6 +11,7 @@ from collections import OrderedDict
 
 from granmodel import registry
 from granmodel.discretisation.collocation import CollocationProblem
+from granmodel.memo import recall
 
 
 class CompiledCache:
@@ -30,12 +31,6 @@ class CompiledCache:
         self._store.clear()
         self._models.clear()
 
-    @staticmethod
-    def _remember(store: OrderedDict, key, value, max_size: int) -> None:
-        store[key] = value
-        if len(store) > max_size:
-            store.popitem(last=False)
-
     def get(self, model_cls, problem, n_nodes: int, n_intervals: int | None = None):
         """The model instance and compiled problem for ``problem``'s structure (built on first use).  The
         model instance is one per structure, shared by the builds on every mesh of it (a refinement, the
@@ -47,23 +42,22 @@ class CompiledCache:
         model_key = (model_cls.name, spec.name, spec.radial_distribution, spec.packing_limit,
                      problem.boundary.kind, n_nodes, structure)
         key = model_key + (n_intervals, opts.degree, opts.mesh_grading)
-        if key in self._store:
-            self._store.move_to_end(key)
-            if model_key in self._models:
-                self._models.move_to_end(model_key)  # a structure in use is not evicted before its builds
-            return self._store[key]
-        model = self._models.get(model_key)
-        if model is None:
+
+        def new_model():  # a build still stored keeps its model (the structure's models table evicted it)
+            stored = self._store.get(key)
+            if stored is not None:
+                return stored[0]
             radial = registry.radial_distributions[spec.radial_distribution](spec.packing_limit)
             closure = registry.closures[spec.name](radial)
-            model = model_cls(closure, registry.boundaries[problem.boundary.kind], n_nodes, structure)
-        else:
-            self._models.move_to_end(model_key)
-        self._remember(self._models, model_key, model, self.max_size)
-        compiled = CollocationProblem(model, n_intervals, opts.degree, model.mesh(n_intervals, opts.mesh_grading))
-        self.builds += 1
-        self._remember(self._store, key, (model, compiled), self.max_size)
-        return model, compiled
+            return model_cls(closure, registry.boundaries[problem.boundary.kind], n_nodes, structure)
+
+        model = recall(self._models, model_key, new_model, self.max_size)  # in use: kept recent with its builds
+
+        def build():
+            self.builds += 1
+            return model, CollocationProblem(model, n_intervals, opts.degree, model.mesh(n_intervals, opts.mesh_grading))
+
+        return recall(self._store, key, build, self.max_size)
 
 
 default_cache = CompiledCache()

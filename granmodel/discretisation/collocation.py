@@ -32,6 +32,7 @@ from __future__ import annotations
 import threading
 import time
 import weakref
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -39,6 +40,7 @@ import casadi as ca
 import numpy as np
 
 from granmodel.discretisation import native
+from granmodel.memo import recall
 
 CACHED_MIN_POINTS = 64  # interpolant: point sets of at least this many points go through cached sparse
 #                         interpolation matrices; smaller ones are evaluated directly
@@ -247,6 +249,7 @@ def ends_function(model, x_base: float, x_top: float, symbols=ca.SX, sparsity: c
 
 _ROWS = weakref.WeakKeyDictionary()  # model -> {(degree, x_base, x_top): its rows' functions} (_rows)
 _ROWS_LOCK = threading.Lock()
+ROW_BUILDS_KEPT = 16  # per model: (degree, end coordinates) pairs; a model's ends are fixed, degrees 2–9
 
 
 def _rows(model, tau, C, D, x_base: float, x_top: float) -> tuple:
@@ -254,17 +257,14 @@ def _rows(model, tau, C, D, x_base: float, x_top: float) -> tuple:
     ends' rows Newton evaluates: the scalar ones or, where the model declares ``vectorised_ends``, the MX
     build), built once per model instance, degree and end coordinates: they do not depend on the mesh, so
     every mesh of a model (refinements, the half mesh) shares them."""
-    key = (len(tau) - 1, x_base, x_top)
-    with _ROWS_LOCK:
-        found = _ROWS.get(model, {}).get(key)
-    if found is None:
-        interval = interval_function(model, tau, C, D)
+    def build():
         scalar_ends = ends_function(model, x_base, x_top)
         ends = ends_function(model, x_base, x_top, ca.MX, scalar_ends.sparsity) if model.vectorised_ends else scalar_ends
-        found = (interval, scalar_ends, ends)
-        with _ROWS_LOCK:
-            _ROWS.setdefault(model, {})[key] = found
-    return found
+        return interval_function(model, tau, C, D), scalar_ends, ends
+
+    with _ROWS_LOCK:
+        table = _ROWS.setdefault(model, OrderedDict())
+    return recall(table, (len(tau) - 1, x_base, x_top), build, ROW_BUILDS_KEPT)
 
 
 @dataclass(frozen=True)
