@@ -26,8 +26,11 @@ from hypothesis import settings
 from granmodel.parameters.problem import load_mapping
 
 BUDGETS = {"default": {"unit": 20, "solved": 6, "cold": 2}, "deep": {"unit": 300, "solved": 30, "cold": 30}}
-settings.register_profile("default", max_examples=BUDGETS["default"]["unit"], deadline=None)
-settings.register_profile("deep", max_examples=BUDGETS["deep"]["unit"], deadline=None)
+# derandomize=False by name: Hypothesis loads its own "ci" profile (derandomize=True) when it sees a CI
+# environment variable, and a profile registered here inherits from the loaded one; derandomized, the
+# session seed below would be ignored with a HypothesisWarning, which filterwarnings=error makes a failure
+for _name, _budget in BUDGETS.items():
+    settings.register_profile(_name, max_examples=_budget["unit"], deadline=None, derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 FIG51 = load_mapping(Path(str(files("granmodel") / "data" / "default.yaml")))  # the Fig 5.1/5.2 case
