@@ -141,3 +141,28 @@ def test_numeric_functions_match_casadi_and_survive_copies():
         assert np.array_equal(clone([1.0, 2.0, 3.0], [4.0, 5.0])[0], got[0])
     sol = Simulation(Problem.model_validate(DRIVEN)).solve()
     assert copy.deepcopy(sol).summary == sol.summary
+
+
+@pytest.mark.parametrize("degree,holdup", [(3, 5), (3, 20), (5, 5), (5, 20)])
+def test_the_height_rule_at_the_collocation_points_is_well_inside_the_error_estimate(degree, holdup):
+    """β's whole mesh intervals are integrated at their d collocation points (outputs.collocation_rule): against
+    the 16-point Gauss rule on every interval its error must be a small part of the reported error estimate
+    (measured: 1e-9 against 4e-7 at degree 3, 2e-10 against 1e-6 at degree 5 and m_t = 20)."""
+    from granmodel.models.isotropic.outputs import MASS_FRACTION_HEIGHT
+
+    problem = Problem.model_validate(DRIVEN).replace("bed.mass_holdup", holdup).replace("solver.degree", degree)
+    sol = Simulation(problem).solve()
+    assert sol.converged and sol.solver.degree == degree
+    sim = Simulation(sol.problem)
+    out = sim.model.outputs(sim.compiled, sol.discrete.unknowns, sim.p, sim.setup)
+    beta = float(out.height(np.array([MASS_FRACTION_HEIGHT]))[0])
+    g, w = np.polynomial.legendre.leggauss(16)
+    mesh, h_top, m_t = sim.compiled.mesh, sol.summary["T_top"], holdup  # dz/dx = h/(1 − x), h(1) = T(1)
+    edges = np.append(mesh[mesh < MASS_FRACTION_HEIGHT], MASS_FRACTION_HEIGHT)
+    reference = -h_top * np.log1p(-MASS_FRACTION_HEIGHT)
+    for a, b in zip(edges[:-1], edges[1:]):
+        c = 0.5 * (b - a) * (g + 1.0) + a
+        h = m_t * (1.0 - c) / out.fields(c)[2]  # h = m_t(1 − x)/ν (p(ν, T) = m_t(1 − x))
+        reference += 0.5 * (b - a) * float(w @ ((h - h_top) / (1.0 - c)))
+    assert abs(beta - reference) / reference < 0.1 * sol.solver.error_estimate
+    assert beta == pytest.approx(sol.summary["beta"], rel=1e-10)  # the reported β is the evaluator's

@@ -4,13 +4,17 @@
 through a few dozen small numpy calls (about 2.5 ms a solution, twice per point with the error
 estimate).  Here the same quantities at the same points with the same rules:
 
-* the states and λ at every fixed point the summary needs — the floor, the evaluator's scan of dν/dx
-  (8 points per mesh interval, :func:`scan_points`) and the Gauss nodes (:data:`HEIGHT_RULE`) of the
-  height integral on every interval and on [x_i, 0.99] — are one sparse product with X
-  (:meth:`CollocationProblem.interpolation_matrices`, built once per mesh);
-* the local quantities there — λ by the evaluator's four Newton steps on p(ν(λ), T) = m_t(1 − x)
-  ((5.1)–(5.3)), ν, h = T(1 + 4G) (the height's integrand, dz/dx = h/(1 − x)) and dν/dx (from (5.6)) —
-  are one call of a mapped SX function (:func:`point_function`);
+* at the Legendre collocation points — the height integral's nodes on whole mesh intervals
+  (:func:`collocation_rule`) and most of the density peak's scan (:func:`peak_scan`) — the states and λ are
+  the solution's own unknowns, taken from X by index; λ there is refined by
+  :data:`COLLOCATION_REFINE_STEPS` Newton steps on p(ν(λ), T) = m_t(1 − x) ((5.1)–(5.3)), which the unknown
+  satisfies to the solver's tolerance already (the evaluator's four steps from it reach the same root);
+* at the scan's mesh nodes (λ is not an unknown there) and at the Gauss nodes (:data:`HEIGHT_RULE`) of the
+  height integral on [x_i, 0.99], the states and λ are one sparse product with X
+  (:meth:`CollocationProblem.interpolation_matrices`, built once per mesh) and λ takes the evaluator's
+  four Newton steps;
+* the local quantities — λ, ν, h = T(1 + 4G) (the height's integrand, dz/dx = h/(1 − x)) and dν/dx (from
+  (5.6)) — are one call of a mapped SX function per point set (:func:`point_function`);
 * β = z(0.99) and the peak's height by the evaluator's rule (log singularity at x = 1 subtracted);
 * the density peak: the evaluator's bracket (the sign change of dν/dx with the largest ν), then a
   safeguarded Newton iteration on dν/dx inside it in one SX function of the bracket's interval
@@ -25,22 +29,24 @@ import casadi as ca
 import numpy as np
 
 from granmodel.discretisation.collocation import NumericFunction
-from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, scan_points
+from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, collocation_rule, peak_scan
 from granmodel.models.outputs import slip_direction_deg
 from granmodel.models.symbolic import lagrange_basis
 
 PEAK_NEWTON_STEPS = 10
 PEAK_STEP_TOLERANCE = 1e-13  # relative to the bracket's interval: Newton's last step must be at round-off
 REFINE_STEPS = 4  # as IsotropicModel.refine_logit
+COLLOCATION_REFINE_STEPS = 2  # at the collocation points, from λ that solves the pressure equation to ~1e-10
 POINT_FIELDS = ("w", "q", "nu", "free", "h", "slope")  # rows of point_function's output, by name: FIELD[name]
 FIELD = {name: row for row, name in enumerate(POINT_FIELDS)}
+COLLOCATION_FIELDS = ("nu", "h", "slope")  # the fields the summary takes at the collocation points
 
 
-def point_function(model, fields=POINT_FIELDS) -> ca.Function:
+def point_function(model, fields=POINT_FIELDS, refine_steps: int = REFINE_STEPS) -> ca.Function:
     """(y, a, x, m_t, e) ↦ the column of ``fields`` (of :data:`POINT_FIELDS`: w, q, ν, free, h = T(1 + 4G),
-    dν/dx; or "lam", the refined λ) at one point x < 1 from the interpolated states y and λ a (the evaluator's ``state``, ``_h`` and
-    ``density_slope``).  Only the two scalar parameters are inputs, so that a map over many points does not
-    repeat the wall's parameter vector."""
+    dν/dx; or "lam", the refined λ) at one point x < 1 from the interpolated states y and λ a (the evaluator's
+    ``state``, ``_h`` and ``density_slope``), λ refined by ``refine_steps`` Newton steps.  Only the two scalar
+    parameters are inputs, so that a map over many points does not repeat the wall's parameter vector."""
     y = ca.SX.sym("y", model.states.size)
     a = ca.SX.sym("a", model.algebraics.size)
     x, m_t, e = ca.SX.sym("x"), ca.SX.sym("m_t"), ca.SX.sym("e")
@@ -55,7 +61,7 @@ def point_function(model, fields=POINT_FIELDS) -> ca.Function:
                          [lv - (log_p - ca.log(m_t * (1.0 - x))) / ca.jacobian(log_p, lv)])
     dlogp = ca.Function("dlogp", [lv, y, e], [ca.jacobian(log_p, lv)])
     lam = model.algebraics.unpack(a)["logit_nu"]
-    for _ in range(REFINE_STEPS):
+    for _ in range(refine_steps):
         lam = newton(lam, x, y, m_t, e)
     nu, free = model.packing(lam)
     h = T * (1.0 + 4.0 * model.closure.radial.G(nu, free))
@@ -102,30 +108,41 @@ def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
 
 
 class IsotropicCompiledSummary:
-    """The summary of :class:`IsotropicOutputs` for any solution X on one compiled mesh (module docstring)."""
+    """The summary of :class:`IsotropicOutputs` for any solution X on one compiled mesh (module docstring).
 
-    def __init__(self, model, compiled, point: ca.Function, height: ca.Function, peak: ca.Function):
+    ``point``: :func:`point_function` (every field, four steps) for the scan's mesh nodes; ``collocation``:
+    the fields ν, h, dν/dx with :data:`COLLOCATION_REFINE_STEPS` for the collocation points; ``height``: h
+    (four steps) for the partial interval's Gauss nodes; ``peak``: :func:`peak_function`."""
+
+    def __init__(self, model, compiled, point: ca.Function, collocation: ca.Function, height: ca.Function,
+                 peak: ca.Function):
         self.model, self.compiled = model, compiled
         self._peak = NumericFunction(peak, native=True)  # numbers in and out without DM conversions
         mesh = np.asarray(compiled.mesh, float)
         self.mesh = mesh
+        N, d = compiled.n_intervals, compiled.degree
+        self.scan = peak_scan(compiled)  # node_i, its d Legendre points, node_i+1, ... up to PROFILE_TOP
+        in_scan = np.zeros(N * (d + 1), bool)
+        in_scan[:len(self.scan)] = True
+        in_scan = in_scan.reshape(N, d + 1)
+        self._scan_nodes = np.nonzero(in_scan[:, 0])[0]  # mesh nodes of the scan (from the floor x = 0)
+        self._in_scan = in_scan
+        # the collocation points' unknowns by index, point by point (the mapped inputs' column-major order)
+        states, algebraic = compiled.positions["states"], compiled.positions["algebraic"]
+        self._colloc_y, self._colloc_a = states.reshape(-1), algebraic.reshape(-1)
+        self._colloc_x, self._colloc_w = collocation_rule(compiled)
         g, wgl = HEIGHT_RULE
-        self.scan = scan_points(mesh, 8)
-        gauss = (0.5 * np.diff(mesh)[:, None] * (g[None, :] + 1.0) + mesh[:-1, None])  # (N, points)
         j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
         self._beta_interval = j
-        partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]
-        self._gauss_weights = 0.5 * np.diff(mesh)[:, None] * wgl[None, :]
+        self._partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]
         self._partial_weights = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * wgl
-        self._gauss, self._partial = gauss, partial
-        self._height_points = np.concatenate([gauss.ravel(), partial])
-        self._n_gauss = gauss.size
-        self._scan_matrices = compiled.interpolation_matrices(self.scan)
-        self._height_matrices = compiled.interpolation_matrices(self._height_points)
+        self._node_matrices = compiled.interpolation_matrices(mesh[self._scan_nodes])
+        self._partial_matrices = compiled.interpolation_matrices(self._partial)
         self._Ltop, _ = compiled.interpolation_matrices(np.array([1.0]))
-        # every field on the scan (from the floor x = 0); h only at the height rule's nodes; m_t, e given once
-        self._point = NumericFunction(point, native=True, map_size=len(self.scan), shared=(3, 4))
-        self._height = NumericFunction(height, native=True, map_size=len(self._height_points), shared=(3, 4))
+        # m_t, e given once for all points of a map
+        self._point = NumericFunction(point, native=True, map_size=len(self._scan_nodes), shared=(3, 4))
+        self._collocation = NumericFunction(collocation, native=True, map_size=N * d, shared=(3, 4))
+        self._height = NumericFunction(height, native=True, map_size=len(self._partial), shared=(3, 4))
         self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start
 
@@ -137,20 +154,25 @@ class IsotropicCompiledSummary:
         m = self.model
         P = m.parameters.unpack(pv)
         m_t, e = float(P["m_t"]), float(P["e"])
-        Ly, La = self._scan_matrices
-        # the mapped inputs are (n, points) matrices, column-major: point by point, as Ly @ X stacks them
-        scan = self._point(Ly @ X, La @ X, self.scan, m_t, e)[0].reshape(len(POINT_FIELDS), -1, order="F")
-        Ly, La = self._height_matrices
-        h = self._height(Ly @ X, La @ X, self._height_points, m_t, e)[0]
+        N, d = self._colloc_x.shape
+        # the mapped outputs are (fields, points) column-major: point by point
+        colloc = self._collocation(X[self._colloc_y], X[self._colloc_a], self._colloc_x.ravel(), m_t, e)[0]
+        colloc = dict(zip(COLLOCATION_FIELDS, colloc.reshape(len(COLLOCATION_FIELDS), -1, order="F").reshape(-1, N, d)))
+        Ly, La = self._node_matrices
+        nodes = self._point(Ly @ X, La @ X, self.mesh[self._scan_nodes], m_t, e)[0].reshape(
+            len(POINT_FIELDS), -1, order="F")
+        Ly, La = self._partial_matrices
+        h_partial = self._height(Ly @ X, La @ X, self._partial, m_t, e)[0]
         w_top = float(np.exp((self._Ltop @ X)[self._ln_w]))
         h_top = w_top * w_top
-        ng, gauss_x = self._n_gauss, self._gauss
-        smooth = (h[:ng].reshape(gauss_x.shape) - h_top) / (1.0 - gauss_x)
-        cumulative = np.concatenate([[0.0], np.cumsum((smooth * self._gauss_weights).sum(axis=1))])
-        part = float(self._partial_weights @ ((h[ng:] - h_top) / (1.0 - self._partial)))
+        xc = self._colloc_x
+        whole = ((colloc["h"] - h_top) / (1.0 - xc) * self._colloc_w).sum(axis=1)
+        cumulative = np.concatenate([[0.0], np.cumsum(whole)])
+        part = float(self._partial_weights @ ((h_partial - h_top) / (1.0 - self._partial)))
         beta = cumulative[self._beta_interval] + part - h_top * np.log1p(-MASS_FRACTION_HEIGHT)
-        w0, q0, nu0 = (float(scan[FIELD[f], 0]) for f in ("w", "q", "nu"))  # the scan starts at the floor x = 0
-        s_scan, nu_scan = scan[FIELD["slope"]], scan[FIELD["nu"]]
+        w0, q0, nu0 = (float(nodes[FIELD[f], 0]) for f in ("w", "q", "nu"))  # the first node is the floor x = 0
+        s_scan = self._on_scan(nodes[FIELD["slope"]], colloc["slope"])
+        nu_scan = self._on_scan(nodes[FIELD["nu"]], colloc["nu"])
         down = np.nonzero((s_scan[:-1] > 0) & (s_scan[1:] <= 0))[0]
         if len(down) == 0:
             nu_max, beta_d = nu0, 0.0
@@ -174,3 +196,12 @@ class IsotropicCompiledSummary:
             "slip_direction_deg": slip_direction_deg(u[0], u[1], w0), "q_base": q0,
             "mass_flow_t": m_t * float(u[0]), "mass_flow_tau": m_t * float(u[1]),
         }
+
+    def _on_scan(self, at_nodes: np.ndarray, at_collocation: np.ndarray) -> np.ndarray:
+        """A field on :attr:`scan` from its values at the scan's mesh nodes and at every collocation point
+        (N, d): interval by interval, the node then its Legendre points."""
+        N, d = at_collocation.shape
+        grid = np.empty((N, d + 1))
+        grid[self._scan_nodes, 0] = at_nodes
+        grid[:, 1:] = at_collocation
+        return grid[self._in_scan]

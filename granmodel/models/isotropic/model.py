@@ -43,7 +43,13 @@ from granmodel.layout import NamedLayout
 from granmodel.memo import recall
 from granmodel.models.base import Coordinate, Model, ModelMismatchError
 from granmodel.models.common import logit_packing, wall_parameters, wall_symbols, wall_values
-from granmodel.models.isotropic.compiled_summary import IsotropicCompiledSummary, peak_function, point_function
+from granmodel.models.isotropic.compiled_summary import (
+    COLLOCATION_FIELDS,
+    COLLOCATION_REFINE_STEPS,
+    IsotropicCompiledSummary,
+    peak_function,
+    point_function,
+)
 from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, IsotropicOutputs
 
 BASE_OUTPUTS = ("u", "q0", "M", "F", "D")  # base_function's outputs, in order
@@ -266,12 +272,13 @@ class IsotropicFreeSurface(Model):
         f = self._functions
         if "height" not in f:
             f["height"] = point_function(self, ("h",))
+            f["collocation"] = point_function(self, COLLOCATION_FIELDS, COLLOCATION_REFINE_STEPS)
         if ("peak", compiled.degree) not in f:
             f["peak", compiled.degree] = peak_function(self, compiled.degree, compiled.tau)
         # one summary per compiled mesh (the model serves every mesh of its structure: a sweep alternates the
         # fine and the half mesh), the most recent few kept
         return recall(f.setdefault("summaries", OrderedDict()), id(compiled),
-                      lambda: IsotropicCompiledSummary(self, compiled, self.local_function(), f["height"],
+                      lambda: IsotropicCompiledSummary(self, compiled, self.local_function(), f["collocation"], f["height"],
                                                        f["peak", compiled.degree]),
                       COMPILED_SUMMARIES_KEPT, valid=lambda summary: summary.compiled is compiled)
 

@@ -20,10 +20,30 @@ SUMMARY = COMMON_SUMMARY + (
     Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz = m_t u_τ", MASS_FLOW, r"$\int\nu u_\tau\,dz$"),
 )
 __all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "HEIGHT_RULE", "MASS_FRACTION_HEIGHT", "SUMMARY", "IsotropicOutputs",
-           "scan_points"]
+           "collocation_rule", "peak_scan", "scan_points"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
-HEIGHT_RULE_POINTS = 8  # Gauss–Legendre points per mesh interval of the height integral z(x) (16 agree to 1e-15)
+HEIGHT_RULE_POINTS = 8  # Gauss–Legendre points of the height integral over a part of a mesh interval
 HEIGHT_RULE = np.polynomial.legendre.leggauss(HEIGHT_RULE_POINTS)  # (nodes, weights) on [−1, 1]
+
+
+def collocation_rule(compiled) -> tuple:
+    """(x (N, d), weights (N, d)): the height integral's rule on every whole mesh interval, the d-point
+    Gauss–Legendre rule, whose nodes are the interval's Legendre collocation points — where the solution's
+    own unknowns hold the states and λ (no interpolation).  Its error is O(h^2d), the order of the
+    collocation solution's nodal error; on the θ sweeps' 32×5 mesh it is 1e-13 of β relative to the
+    16-point rule, 7e-10 on a bed of m_t = 20 whose error estimate is 1e-6 (docs/solver.md)."""
+    g, w = np.polynomial.legendre.leggauss(compiled.degree)
+    if not np.allclose(0.5 * (g + 1.0), compiled.tau[1:], rtol=0.0, atol=1e-13):
+        raise ValueError("the collocation points are not the Gauss-Legendre points")
+    h = np.diff(np.asarray(compiled.mesh, float))
+    return compiled.collocation_x(), 0.5 * h[:, None] * w[None, :]
+
+
+def peak_scan(compiled) -> np.ndarray:
+    """The density peak's scan: every mesh node and Legendre collocation point up to PROFILE_TOP, in order
+    (the bracket of dν/dx's sign change then lies inside one mesh interval)."""
+    x = np.concatenate([np.asarray(compiled.mesh, float)[:-1, None], compiled.collocation_x()], axis=1).ravel()
+    return x[x <= PROFILE_TOP]
 
 
 def scan_points(mesh: np.ndarray, per_interval: int) -> np.ndarray:
@@ -107,7 +127,8 @@ class IsotropicOutputs(Outputs):
         return out
 
     def height(self, x):
-        """z(x) = ∫_0^x h/(1−x') dx', with the log singularity at x = 1 subtracted analytically."""
+        """z(x) = ∫_0^x h/(1−x') dx', with the log singularity at x = 1 subtracted analytically: whole mesh
+        intervals by :func:`collocation_rule`, the part of x's interval by :data:`HEIGHT_RULE`."""
         x = np.atleast_1d(np.asarray(x, float))
         h_top = float(self._h(np.array([1.0]))[0])
         g, wgl = HEIGHT_RULE
@@ -118,7 +139,9 @@ class IsotropicOutputs(Outputs):
             return 0.5 * (b - a) * (vals @ wgl)
 
         mesh = self.compiled.mesh
-        cumulative = np.concatenate([[0.0], np.cumsum(smooth_integral(mesh[:-1], mesh[1:]))])
+        xc, wc = collocation_rule(self.compiled)  # whole intervals: their collocation points
+        whole = ((self._h(xc.ravel()).reshape(xc.shape) - h_top) / (1.0 - xc) * wc).sum(axis=1)
+        cumulative = np.concatenate([[0.0], np.cumsum(whole)])
         i = np.clip(np.searchsorted(mesh, x, side="right") - 1, 0, len(mesh) - 2)
         partial = smooth_integral(mesh[i], x)
         with np.errstate(divide="ignore"):
@@ -142,8 +165,9 @@ class IsotropicOutputs(Outputs):
         return nu * free * dlam, nu
 
     def density_peak(self) -> float:
-        """Mass fraction of the maximum of ν: root of dν/dx (x = 0 if ν decreases from the base)."""
-        x = self._dense_x(8)
+        """Mass fraction of the maximum of ν: root of dν/dx (x = 0 if ν decreases from the base), bracketed by
+        the sign change with the largest ν on :func:`peak_scan`."""
+        x = peak_scan(self.compiled)
         slope, nu = self._slope_and_density(x)
         down = np.nonzero((slope[:-1] > 0) & (slope[1:] <= 0))[0]
         if len(down) == 0:
