@@ -4,10 +4,12 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from granmodel.parameters.problem import Problem
 from granmodel.simulation import NoSteadyStateError, Simulation, solve
-from tests.conftest import FIG51
+from tests.conftest import FIG51, unit_settings
 
 THETAS = [0.0, 35.26, 54.74, 90.0]
 
@@ -159,3 +161,17 @@ def test_solution_json_has_the_documented_keys(tmp_path):
     assert set(data["profiles"]) >= {"z", "nu", "T", "u_t", "u_tau"}
     assert set(data["solver"]) >= {"converged", "iterations", "residual", "mesh_points", "wall_time_s"}
     assert Problem.model_validate(data["problem"]) == sol.problem
+
+
+@given(log_pressure=st.floats(-40.0, 8.0), log_T=st.floats(-12.0, 8.0), e=st.floats(0.3, 1.0))
+@unit_settings()
+def test_density_from_pressure_meets_the_pressure_equation(log_pressure, log_T, e):
+    """IsotropicFreeSurface.logit_from_pressure (the table of log p(λ, 1), then Newton; bisection where the
+    table does not bracket the value, e.g. λ < −60) solves p(ν(λ), T) = pressure to round-off and agrees with
+    the bisection everywhere."""
+    model = Simulation(problem_with()).model
+    P = np.array([np.exp(log_pressure), 1e-30, 1e-3])
+    T = np.array([np.exp(log_T), 1.0, 1e3])  # the last two: λ ≈ −69 and −16 (below and inside the table)
+    lam = model.logit_from_pressure(P, T, e)
+    assert np.all(np.abs(model.log_pressure(lam, T, e) - np.log(P)) <= 1e-11 * np.maximum(1.0, np.abs(np.log(P))))
+    assert np.allclose(lam, model.logit_by_bisection(P, T, e), rtol=1e-12, atol=1e-12)

@@ -55,7 +55,9 @@ from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, Isotrop
 BASE_OUTPUTS = ("u", "q0", "M", "F", "D")  # base_function's outputs, in order
 GUESS_POINTS = 101  # the cold guess's dissipation integral (x = 1 − s², s uniform); 401 gave the same iterations
 GUESS_XTOL = 1e-4  # its base temperature's tolerance in ln w, far below the isothermal guess's own error
-LOGIT_NEWTON_STEPS = 3  # after the bisection of logit_from_pressure
+LOGIT_NEWTON_STEPS = 3  # after logit_from_pressure's table or bisection
+LOGIT_TABLE = np.linspace(-60.0, 60.0, 1201)  # λ of logit_from_pressure's table of log p(λ, T = 1), steps of 0.1
+LOGIT_TOLERANCE = 1e-12  # |log p − log pressure| / max(1, |log pressure|) that the table's Newton steps must meet
 COMPILED_SUMMARIES_KEPT = 8  # compiled summaries kept, one per mesh, most recent first (compiled_summary)
 SIZES_KEPT = 32  # refined_logit_values' mapped functions kept, one per point count
 
@@ -198,10 +200,41 @@ class IsotropicFreeSurface(Model):
 
     # --- numeric helpers (numpy) --------------------------------------------------------
     def logit_from_pressure(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
-        """λ = logit(ν/ν_m) solving p(ν, T) = pressure > 0 (vectorised): bisection on λ ∈ [−800, 80] to a
-        bracket of 1.3e-5 (26 halvings; log p is increasing in λ), then :data:`LOGIT_NEWTON_STEPS` Newton steps
-        (:meth:`refine_logit`), each kept only if finite and inside the bracket — round-off from a bracket that
-        narrow, where bisection alone needs 72 halvings."""
+        """λ = logit(ν/ν_m) solving p(ν, T) = pressure > 0 (vectorised).
+
+        The closure's pressure is ∝ T at fixed ν ((2.29)–(2.30): p = νT(1 + 2(1 + e)G)), so
+        log p(λ, T) = log T + log p(λ, 1), increasing in λ: λ is read off a table of log p(λ, 1) on
+        :data:`LOGIT_TABLE` (linear interpolation in the cell that brackets it), then
+        :data:`LOGIT_NEWTON_STEPS` Newton steps (:meth:`refine_logit`), each kept only if finite and inside
+        the cell.  A value the table does not bracket, or whose pressure equation is then not met to
+        :data:`LOGIT_TOLERANCE`, is found by :meth:`logit_by_bisection` instead (a closure whose pressure
+        is not ∝ T gets the bisection everywhere)."""
+        pressure = np.asarray(pressure, float)
+        T = np.broadcast_to(np.asarray(T, float), pressure.shape)
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            table = self.log_pressure(LOGIT_TABLE, 1.0, e)
+            target = np.log(pressure) - np.log(T)
+            k = np.searchsorted(table, target) if np.all(np.diff(table) > 0) else np.zeros(pressure.shape, int)
+            found = (k > 0) & (k < len(LOGIT_TABLE))
+            k = np.clip(k, 1, len(LOGIT_TABLE) - 1)
+            lo, hi = LOGIT_TABLE[k - 1], LOGIT_TABLE[k]
+            lam = lo + (target - table[k - 1]) / (table[k] - table[k - 1]) * (hi - lo)
+            for _ in range(LOGIT_NEWTON_STEPS):
+                step = self.refine_logit(lam, pressure, T, e, steps=1)
+                lam = np.where(np.isfinite(step) & (step >= lo) & (step <= hi), step, lam)
+            log_p = np.log(pressure)
+            met = np.abs(self.log_pressure(lam, T, e) - log_p) <= LOGIT_TOLERANCE * np.maximum(1.0, np.abs(log_p))
+        redo = ~(found & met)
+        if np.any(redo):
+            lam = np.where(redo, 0.0, lam)
+            lam[redo] = self.logit_by_bisection(pressure[redo], T[redo], e)
+        return lam
+
+    def logit_by_bisection(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
+        """λ solving p(ν, T) = pressure > 0 for any closure whose log p increases with λ: bisection on
+        λ ∈ [−800, 80] to a bracket of 1.3e-5 (26 halvings), then :data:`LOGIT_NEWTON_STEPS` Newton steps, each
+        kept only if finite and inside the bracket — round-off from a bracket that narrow, where bisection
+        alone needs 72 halvings."""
         pressure = np.asarray(pressure, float)
         T = np.broadcast_to(np.asarray(T, float), pressure.shape)
         lo = np.full(pressure.shape, -800.0)
