@@ -8,7 +8,16 @@ from typing import Any
 
 import annotated_types as at
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    SerializeAsAny,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from granmodel import registry
 from granmodel.boundaries.base import BoundaryParameters, QuadratureOptions
@@ -127,6 +136,7 @@ class Problem(InputModel):
     vibration: Vibration
     bed: Bed
     solver: SolverOptions = SolverOptions()
+    _beta: tuple = PrivateAttr()  # β = B/(σg) row by row, set by validation (beta())
 
     @field_validator("closure", mode="before")
     @classmethod
@@ -180,7 +190,8 @@ class Problem(InputModel):
 
     @model_validator(mode="after")
     def _vibration_is_dimensionable(self):
-        beta = self.beta()  # harmonic input needs the particle diameter
+        beta = self.vibration.beta(self.particles, self.bed.gravity_m_s2)  # harmonic input needs the diameter
+        self._beta = tuple(beta.ravel().tolist())  # kept (the problem is immutable; a solve asks for β twice)
         if not np.all(np.isfinite(beta)) or np.trace(beta) / 3.0 > MAX_ENERGY:
             raise ValueError(f"the vibration gives β = B/(σg) with energy tr(β)/3 = {np.trace(beta) / 3.0:g}; "
                              f"admissible: finite and at most {MAX_ENERGY:g} (check the amplitudes, frequency, "
@@ -202,8 +213,8 @@ class Problem(InputModel):
         return self
 
     def beta(self) -> np.ndarray:
-        """β = B/(σg), 3×3 in (t, τ, n)."""
-        return self.vibration.beta(self.particles, self.bed.gravity_m_s2)
+        """β = B/(σg), 3×3 in (t, τ, n) (computed once, when the problem is validated; a new array each call)."""
+        return np.array(self._beta).reshape(3, 3)
 
     def scales(self):
         """The dimensional scales (σ, g, ρ_p) of this problem, a :class:`granmodel.units.Scales`; None
