@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
 from granmodel.discretisation.collocation import NumericFunction
 from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, collocation_rule, peak_scan
@@ -136,9 +137,18 @@ class IsotropicCompiledSummary:
         self._beta_interval = j
         self._partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]
         self._partial_weights = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * wgl
-        self._node_matrices = compiled.interpolation_matrices(mesh[self._scan_nodes])
-        self._partial_matrices = compiled.interpolation_matrices(self._partial)
-        self._Ltop, _ = compiled.interpolation_matrices(np.array([1.0]))
+        # what is interpolated — the states and λ at the scan's nodes and at the partial interval's Gauss nodes,
+        # the states at the top — as one sparse product with X, cut into those parts by name
+        parts = {"node_y": None, "node_a": None, "partial_y": None, "partial_a": None, "top_y": None}
+        parts["node_y"], parts["node_a"] = compiled.interpolation_matrices(mesh[self._scan_nodes])
+        parts["partial_y"], parts["partial_a"] = compiled.interpolation_matrices(self._partial)
+        parts["top_y"], _ = compiled.interpolation_matrices(np.array([1.0]))
+        ends = np.cumsum([0] + [matrix.shape[0] for matrix in parts.values()])
+        self._interpolation = sp.vstack(list(parts.values()), format="csr")
+        self._rows = {name: slice(int(a), int(b)) for name, a, b in zip(parts, ends[:-1], ends[1:])}
+        self._scan_x = mesh[self._scan_nodes]
+        self._colloc_x_flat = self._colloc_x.ravel()
+        self._m_t, self._e = (model.parameters.slice(name).start for name in ("m_t", "e"))
         # m_t, e given once for all points of a map
         self._point = NumericFunction(point, native=True, map_size=len(self._scan_nodes), shared=(3, 4))
         self._collocation = NumericFunction(collocation, native=True, map_size=N * d, shared=(3, 4))
@@ -151,19 +161,16 @@ class IsotropicCompiledSummary:
         iteration does not converge."""
         X = np.asarray(X, float).ravel()
         pv = np.asarray(p, float).ravel()
-        m = self.model
-        P = m.parameters.unpack(pv)
-        m_t, e = float(P["m_t"]), float(P["e"])
+        m_t, e = float(pv[self._m_t]), float(pv[self._e])
         N, d = self._colloc_x.shape
         # the mapped outputs are (fields, points) column-major: point by point
-        colloc = self._collocation(X[self._colloc_y], X[self._colloc_a], self._colloc_x.ravel(), m_t, e)[0]
+        colloc = self._collocation(X[self._colloc_y], X[self._colloc_a], self._colloc_x_flat, m_t, e)[0]
         colloc = dict(zip(COLLOCATION_FIELDS, colloc.reshape(len(COLLOCATION_FIELDS), -1, order="F").reshape(-1, N, d)))
-        Ly, La = self._node_matrices
-        nodes = self._point(Ly @ X, La @ X, self.mesh[self._scan_nodes], m_t, e)[0].reshape(
+        at, rows = self._interpolation @ X, self._rows
+        nodes = self._point(at[rows["node_y"]], at[rows["node_a"]], self._scan_x, m_t, e)[0].reshape(
             len(POINT_FIELDS), -1, order="F")
-        Ly, La = self._partial_matrices
-        h_partial = self._height(Ly @ X, La @ X, self._partial, m_t, e)[0]
-        w_top = float(np.exp((self._Ltop @ X)[self._ln_w]))
+        h_partial = self._height(at[rows["partial_y"]], at[rows["partial_a"]], self._partial, m_t, e)[0]
+        w_top = float(np.exp(at[rows["top_y"]][self._ln_w]))
         h_top = w_top * w_top
         xc = self._colloc_x
         whole = ((colloc["h"] - h_top) / (1.0 - xc) * self._colloc_w).sum(axis=1)
@@ -177,9 +184,9 @@ class IsotropicCompiledSummary:
         if len(down) == 0:
             nu_max, beta_d = nu0, 0.0
         else:
-            k = max(down, key=lambda i: nu_scan[i])
+            k = int(down[np.argmax(nu_scan[down])])
             lo, hi = float(self.scan[k]), float(self.scan[k + 1])
-            i = int(np.clip(np.searchsorted(self.mesh, lo, side="right") - 1, 0, len(self.mesh) - 2))
+            i = k // (d + 1)  # the scan runs interval by interval: node i, then interval i's d Legendre points
             a, b = float(self.mesh[i]), float(self.mesh[i + 1])
             Yi = X[self._interval_states[i]].ravel()
             Ai = X[self._interval_algebraic[i]].ravel()
@@ -188,7 +195,7 @@ class IsotropicCompiledSummary:
             if not abs(last) <= PEAK_STEP_TOLERANCE * (b - a):
                 return fallback()
             nu_max, beta_d = nu_star, z_star
-        u = m.base_values(w0, pv)["u"]
+        u = self.model.base_values(w0, pv)["u"]
         return {
             "T_sqrt_base": w0, "T_sqrt_top": w_top, "T_base": w0 ** 2, "T_top": w_top ** 2,
             "nu_base": nu0, "nu_max": nu_max, "beta_d": beta_d, "beta": float(beta),
