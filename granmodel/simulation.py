@@ -244,7 +244,8 @@ class Simulation:
         X = result.x.copy()
         out = self.model.outputs(self.compiled, X, self.p, self.setup)
         summary = self._summary(self.model, self.compiled, X, self.p, out)
-        r = self.compiled.residual_values(X, self.p)
+        r = result.residual_at(self.compiled, self.p)  # R at X as Newton evaluated it, else evaluated here
+        r = self.compiled.residual_values(X, self.p) if r is None else r
         residuals = self.compiled.boundary_residuals(r)
         residuals.update(self.model.boundary_diagnostics(out, self.setup))
         flags = list(self.model.flags(out, self.setup))

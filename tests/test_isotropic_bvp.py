@@ -175,3 +175,17 @@ def test_density_from_pressure_meets_the_pressure_equation(log_pressure, log_T, 
     lam = model.logit_from_pressure(P, T, e)
     assert np.all(np.abs(model.log_pressure(lam, T, e) - np.log(P)) <= 1e-11 * np.maximum(1.0, np.abs(np.log(P))))
     assert np.allclose(lam, model.logit_by_bisection(P, T, e), rtol=1e-12, atol=1e-12)
+
+
+def test_the_reported_residuals_are_those_of_the_reported_unknowns():
+    """The pipeline reports R at the returned unknowns as Newton evaluated it there (NewtonResult.residual_at),
+    cold (damped Newton) and warm (chord Newton): equal to a fresh evaluation, row block by row block."""
+    cold = solve(problem_with(vibration__theta_deg=40.0))
+    warm = Simulation(problem_with(vibration__theta_deg=41.0)).solve(warm_start=cold)
+    assert "damped" in cold.solver.method and "chord" in warm.solver.method
+    for sol in (cold, warm):
+        sim = Simulation(sol.problem)
+        r = sim.compiled.residual_values(sol.discrete.unknowns, sim.p)
+        assert sol.solver.residual == float(np.max(np.abs(r)))
+        fresh = sim.compiled.boundary_residuals(r)
+        assert {name: sol.solver.boundary_residuals[name] for name in fresh} == fresh

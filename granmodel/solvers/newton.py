@@ -30,8 +30,9 @@ ORDERINGS = ("NATURAL", "COLAMD")  # SuperLU column orderings tried at a discret
 @dataclass
 class NewtonResult:
     """The outcome of a Newton solve: unknowns x (None if no guess could be built), whether ‖R‖∞ met the
-    tolerance, iterations, the final ‖R‖∞, the method that produced x, a message and (damped Newton) ‖R‖∞
-    at each iteration."""
+    tolerance, iterations, the final ‖R‖∞, the method that produced x, a message, (damped Newton) ‖R‖∞
+    at each iteration, and R at x as evaluated there with the discretisation and parameters it was
+    evaluated on (:meth:`NewtonSolver.solve` records them; None where not kept)."""
 
     x: np.ndarray
     converged: bool
@@ -40,6 +41,15 @@ class NewtonResult:
     method: str
     message: str = ""
     history: list = field(default_factory=list)
+    r: np.ndarray | None = None
+    problem: object = None
+    p: np.ndarray | None = None
+
+    def residual_at(self, problem, p) -> np.ndarray | None:
+        """R at x if it was evaluated on ``problem`` with the parameters ``p``, else None."""
+        if self.r is None or self.problem is not problem or self.p is None or not np.array_equal(self.p, p):
+            return None
+        return self.r
 
 
 def _residual(problem, x, p) -> np.ndarray:
@@ -99,15 +109,23 @@ class NewtonSolver:
             if lu is not None:
                 self._factors[problem] = lu
             if res.converged:
-                return res
+                return self._evaluated_on(res, problem, p)
         elif fast:
             rf = problem.rootfinder(self.tolerance, its)
             x = np.asarray(rf(x0, p)).ravel()
             stats = rf.stats()
-            res = _norm(_residual(problem, x, p))
+            r = _residual(problem, x, p)
+            res = _norm(r)
             if res <= self.tolerance:
-                return NewtonResult(x, True, int(stats.get("iter_count", -1)), res, "casadi-fast-newton")
-        return damped_newton(problem, x0, p, self.tolerance, its, factor=lambda J: self.factor(problem, J))
+                return self._evaluated_on(NewtonResult(x, True, int(stats.get("iter_count", -1)), res,
+                                                       "casadi-fast-newton", r=r), problem, p)
+        return self._evaluated_on(damped_newton(problem, x0, p, self.tolerance, its,
+                                                factor=lambda J: self.factor(problem, J)), problem, p)
+
+    @staticmethod
+    def _evaluated_on(result: NewtonResult, problem, p) -> NewtonResult:
+        result.problem, result.p = problem, p
+        return result
 
 
 def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, factor=None):
@@ -125,7 +143,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
     max_iterations = min(max_iterations, CHORD_MAX_ITERATIONS)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
-            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)"), last
+            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)", r=r), last
         if not np.isfinite(res):
             break
         if lu is None:
@@ -148,7 +166,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         if res_trial > contraction * res:
             lu = None
         x, r, res = trial, r_trial, res_trial
-    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence"), last
+    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence", r=r), last
 
 
 def damped_newton(problem, x0, p, tolerance, max_iterations, factor=None) -> NewtonResult:
@@ -159,19 +177,19 @@ def damped_newton(problem, x0, p, tolerance, max_iterations, factor=None) -> New
     res = _norm(r)
     history = [res]
     if not np.isfinite(res):
-        return NewtonResult(x, False, 0, res, "damped-newton", "initial guess gives a non-finite residual", history)
+        return NewtonResult(x, False, 0, res, "damped-newton", "initial guess gives a non-finite residual", history, r=r)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
-            return NewtonResult(x, True, it - 1, res, "damped-newton", history=history)
+            return NewtonResult(x, True, it - 1, res, "damped-newton", history=history, r=r)
         r_now, J = problem.residual_and_jacobian(x, p)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", spla.MatrixRankWarning)  # exactly singular: a failed step
                 step = spla.spsolve(J, -r_now) if factor is None else factor(J).solve(-r_now)
         except (RuntimeError, spla.MatrixRankWarning) as exc:  # singular factorisation
-            return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history)
+            return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history, r=r)
         if not np.all(np.isfinite(step)):
-            return NewtonResult(x, False, it, res, "damped-newton", "singular Jacobian", history)
+            return NewtonResult(x, False, it, res, "damped-newton", "singular Jacobian", history, r=r)
         lam = 1.0
         while lam > 1e-8:
             trial = x + lam * step
@@ -181,9 +199,9 @@ def damped_newton(problem, x0, p, tolerance, max_iterations, factor=None) -> New
                 break
             lam *= 0.5
         else:
-            return NewtonResult(x, False, it, res, "damped-newton", "line search failed (no descent)", history)
+            return NewtonResult(x, False, it, res, "damped-newton", "line search failed (no descent)", history, r=r)
         x, r, res = trial, r_trial, res_trial
         history.append(res)
     converged = res <= tolerance
     return NewtonResult(x, converged, max_iterations, res, "damped-newton",
-                        "" if converged else f"no convergence in {max_iterations} iterations", history)
+                        "" if converged else f"no convergence in {max_iterations} iterations", history, r=r)
