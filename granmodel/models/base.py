@@ -100,7 +100,7 @@ class ProblemSetup:
     def energy_input_capacity(self) -> float:
         """Σ W k·β·k: zero iff no collision can receive energy from the vibration (F_ii ≡ 0)."""
         K, W = self.rule.directions, self.rule.weights
-        return float(W @ np.einsum("qi,ij,qj->q", K, self.beta, K))
+        return float(np.sum(((K.T * W) @ K) * self.beta))  # Σ W k·β·k = β : Σ W k kᵀ
 
 
 def compiled_rule_size(rule_size: int) -> int:

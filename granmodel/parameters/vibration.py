@@ -20,7 +20,7 @@ T, TAU, N = 0, 1, 2
 
 def cosd(deg):
     """cos of degrees, exact (0, ±1) at multiples of 90° so that ξ = 90° gives exactly no drive."""
-    if np.ndim(deg) == 0:
+    if isinstance(deg, (int, float)) or np.ndim(deg) == 0:  # a number (isinstance first: np.ndim costs µs)
         deg = float(deg)
         quarter = round(deg / 90.0)
         if abs(deg - 90.0 * quarter) <= 1e-12:
@@ -31,7 +31,9 @@ def cosd(deg):
 
 def sind(deg):
     """sin of degrees, exact at multiples of 90°."""
-    return cosd(90.0 - np.asarray(deg, float)) if np.ndim(deg) else cosd(90.0 - float(deg))
+    if isinstance(deg, (int, float)) or np.ndim(deg) == 0:
+        return cosd(90.0 - float(deg))
+    return cosd(90.0 - np.asarray(deg, float))
 
 
 class StatisticalVibration(InputModel):
