@@ -114,6 +114,12 @@ class NumericFunction:
         for every point, as CasADi does)."""
         _, _, run, ins, outs, rows, numel, _ = self._state()
         for buffer, value in zip(ins, args):
+            if type(value) is float:  # a number: the input, or a mapped function's input repeated
+                buffer.fill(value)
+                continue
+            if type(value) is np.ndarray and value.ndim == 1 and value.size == buffer.size:
+                buffer[:] = value  # the common case, without the conversions below
+                continue
             value = np.asarray(value, float).ravel(order="F")
             if value.size != buffer.size and value.size and buffer.size % value.size == 0:
                 value = np.tile(value, buffer.size // value.size)  # a mapped function's repeated input
