@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -329,7 +330,7 @@ def prediction(value, chain: Chain) -> Discrete | None:
     if len(xs) < 2 or len(set(xs)) < len(xs):
         return None
     x = float(value)
-    weights = [float(np.prod([(x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k])) for k, xk in enumerate(xs)]
+    weights = [math.prod((x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k) for k, xk in enumerate(xs)]
     unknowns = sum(w * d.unknowns for w, d in zip(weights, discretes))
     halves = [d.half for d in discretes]
     half = None
