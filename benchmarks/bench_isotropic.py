@@ -25,6 +25,9 @@ CONFIG = {
 }
 
 
+SWEEP_REPEATS = 3  # the full-API and solve_bvp sweeps, alternating
+
+
 def timed(fn, repeat=1):
     times, out = [], None
     for _ in range(repeat):
@@ -128,9 +131,16 @@ def main() -> dict:
 
     sweep_raw_s, worst = timed(raw_sweep, repeat=3)
     pack_s, _ = timed(lambda: [Simulation(problem.replace("vibration.theta_deg", float(t))).p for t in thetas])
-    api_s, api = timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False))
-
-    bvp_s, bvp_failures, bvp_error = solve_bvp_sweep(problem, thetas, api)
+    # the full-API and solve_bvp sweeps three times each, alternating (this machine's speed drifts within
+    # minutes): medians and bests, and the ratio of each
+    api_runs, bvp_runs = [], []
+    for _ in range(SWEEP_REPEATS):
+        api_runs.append(timed(lambda: sweep(problem, "vibration.theta_deg", list(thetas), progress=False)))
+        bvp_runs.append(solve_bvp_sweep(problem, thetas, api_runs[-1][1]))
+    api = api_runs[-1][1]
+    api_times, bvp_times = [t for t, _ in api_runs], [run[0] for run in bvp_runs]
+    api_s, bvp_s = float(np.median(api_times)), float(np.median(bvp_times))
+    _, bvp_failures, bvp_error = bvp_runs[-1]
     profile = profile_table(problem, thetas)
     vm_s = vm_sweep(problem, thetas)
     report = {
@@ -139,14 +149,19 @@ def main() -> dict:
         "sweep50_worst_residual": worst,
         "sweep50_parameter_packing_s": pack_s,
         "sweep50_full_api_s": api_s,
+        "sweep50_full_api_best_s": min(api_times),
         "sweep50_full_api_failures": len(api.failures),
         "sweep50_full_api_vm_only_s": vm_s,
         **first_solve_compiling(problem),
         "ratio_vm_only_over_native": vm_s / api_s,
         "sweep50_solve_bvp_tol1e-3_s": bvp_s,
+        "sweep50_solve_bvp_tol1e-3_best_s": min(bvp_times),
         "sweep50_solve_bvp_failures": bvp_failures,
         "sweep50_solve_bvp_worst_relative_error": bvp_error,
         "ratio_solve_bvp_over_full_api": bvp_s / api_s,
+        "ratio_solve_bvp_over_full_api_best": min(bvp_times) / min(api_times),
+        "sweep_repeats": f"full-API and solve_bvp sweeps {SWEEP_REPEATS} times each, alternating: medians, "
+                         "and bests (_best_s)",
         "full_api_profile": profile,
         "notes": "full-API sweep adds per point: Problem validation, collision-rule build, summary "
                  "(heights by quadrature, density peak by root finding) and the half-mesh error estimate",

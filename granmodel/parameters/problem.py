@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import difflib
 import json
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -12,7 +13,6 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    PrivateAttr,
     SerializeAsAny,
     ValidationError,
     field_validator,
@@ -136,7 +136,6 @@ class Problem(InputModel):
     vibration: Vibration
     bed: Bed
     solver: SolverOptions = SolverOptions()
-    _beta: tuple = PrivateAttr()  # β = B/(σg) row by row, set by validation (beta())
 
     @field_validator("closure", mode="before")
     @classmethod
@@ -190,8 +189,7 @@ class Problem(InputModel):
 
     @model_validator(mode="after")
     def _vibration_is_dimensionable(self):
-        beta = self.vibration.beta(self.particles, self.bed.gravity_m_s2)  # harmonic input needs the diameter
-        self._beta = tuple(beta.ravel().tolist())  # kept (the problem is immutable; a solve asks for β twice)
+        beta = self.beta()  # harmonic input needs the particle diameter
         if not np.all(np.isfinite(beta)) or np.trace(beta) / 3.0 > MAX_ENERGY:
             raise ValueError(f"the vibration gives β = B/(σg) with energy tr(β)/3 = {np.trace(beta) / 3.0:g}; "
                              f"admissible: finite and at most {MAX_ENERGY:g} (check the amplitudes, frequency, "
@@ -213,8 +211,14 @@ class Problem(InputModel):
         return self
 
     def beta(self) -> np.ndarray:
-        """β = B/(σg), 3×3 in (t, τ, n) (computed once, when the problem is validated; a new array each call)."""
-        return np.array(self._beta).reshape(3, 3)
+        """β = B/(σg), 3×3 in (t, τ, n) (computed once per problem, when it is validated; a new array each call)."""
+        return np.array(self._beta_rows).reshape(3, 3)
+
+    @cached_property
+    def _beta_rows(self) -> tuple:
+        """β row by row as floats, kept: the problem is immutable and a solve asks for β several times (pydantic
+        leaves a cached property out of comparisons and dumps)."""
+        return tuple(self.vibration.beta(self.particles, self.bed.gravity_m_s2).ravel().tolist())
 
     def scales(self):
         """The dimensional scales (σ, g, ρ_p) of this problem, a :class:`granmodel.units.Scales`; None
