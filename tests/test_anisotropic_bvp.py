@@ -177,3 +177,18 @@ def test_non_realisable_second_moment_is_flagged(driven):
     assert strong.converged and strong.summary["T_tau_base"] < 0.0
     assert any(f.startswith("non_realisable_second_moment") for f in strong.flags)
     assert least_second_moment(driven) > 0.0
+
+
+def test_a_failed_inclined_solve_reports_the_residual_of_its_unknowns():
+    """The inclined-bed cold start hands back the Φ continuation's unknowns, not those of the Newton whose
+    residual it keeps: the reported residual and boundary residuals are still R at the reported unknowns
+    (found by review: they were the other Newton's, 2 015 897 against 2 031 654)."""
+    from tests.conftest import DRIVEN
+
+    problem = Problem.model_validate({**DRIVEN, "closure": "anisotropic"}).replace("bed.inclination_deg", 45)
+    sol = Simulation(problem.replace("solver.error_estimate", False)).solve()
+    sim = Simulation(sol.problem)
+    r = sim.compiled.residual_values(sol.discrete.unknowns, sim.p)
+    assert sol.solver.residual == float(np.max(np.abs(r)))
+    fresh = sim.compiled.boundary_residuals(r)
+    assert {name: sol.solver.boundary_residuals[name] for name in fresh} == fresh

@@ -144,10 +144,11 @@ def test_numeric_functions_match_casadi_and_survive_copies():
 
 
 @pytest.mark.parametrize("degree,holdup", [(3, 5), (3, 20), (5, 5), (5, 20)])
-def test_the_height_rule_at_the_collocation_points_is_well_inside_the_error_estimate(degree, holdup):
-    """β's whole mesh intervals are integrated at their d collocation points (outputs.collocation_rule): against
-    the 16-point Gauss rule on every interval its error must be a small part of the reported error estimate
-    (measured: 1e-9 against 4e-7 at degree 3, 2e-10 against 1e-6 at degree 5 and m_t = 20)."""
+def test_the_height_rule_is_well_inside_the_error_estimate(degree, holdup):
+    """β's whole mesh intervals are integrated by outputs.interval_rule (from degree 5 at their d collocation
+    points, below by the 8-point rule): against the 16-point Gauss rule on every interval its error, and the
+    jump of z(x) at the mesh nodes (the part of an interval keeps the 8-point rule), must be a small part of
+    the reported error estimate (measured: 2e-10 against 1e-6 at degree 5 and m_t = 20)."""
     from granmodel.models.isotropic.outputs import MASS_FRACTION_HEIGHT
 
     problem = Problem.model_validate(DRIVEN).replace("bed.mass_holdup", holdup).replace("solver.degree", degree)
@@ -165,4 +166,7 @@ def test_the_height_rule_at_the_collocation_points_is_well_inside_the_error_esti
         h = m_t * (1.0 - c) / out.fields(c)[2]  # h = m_t(1 − x)/ν (p(ν, T) = m_t(1 − x))
         reference += 0.5 * (b - a) * float(w @ ((h - h_top) / (1.0 - c)))
     assert abs(beta - reference) / reference < 0.1 * sol.solver.error_estimate
+    inner = mesh[1:-1][mesh[1:-1] < MASS_FRACTION_HEIGHT]
+    jump = np.abs(out.height(inner * (1.0 + 1e-14)) - out.height(inner * (1.0 - 1e-14)))
+    assert np.max(jump) / beta < 0.1 * sol.solver.error_estimate
     assert beta == pytest.approx(sol.summary["beta"], rel=1e-10)  # the reported β is the evaluator's

@@ -189,3 +189,33 @@ def test_the_reported_residuals_are_those_of_the_reported_unknowns():
         assert sol.solver.residual == float(np.max(np.abs(r)))
         fresh = sim.compiled.boundary_residuals(r)
         assert {name: sol.solver.boundary_residuals[name] for name in fresh} == fresh
+
+
+def test_a_residual_is_reused_only_for_the_unknowns_it_was_evaluated_at():
+    """NewtonResult.residual_at: None once x is replaced (a model's cold start may hand back other unknowns
+    than the Newton that evaluated r), for another discretisation or other parameters."""
+    sim = Simulation(problem_with())
+    sol = sim.solve()
+    res = sim.newton(sol.discrete.unknowns)
+    assert res.converged and res.residual_at(sim.compiled, sim.p) is not None
+    assert res.residual_at(sim.compiled, sim.p + 1e-3) is None
+    assert res.residual_at(sim.coarse()[1], sim.p) is None
+    res.x = res.x + 1e-6
+    assert res.residual_at(sim.compiled, sim.p) is None
+
+
+def test_density_from_pressure_uses_its_table_inside_it():
+    """Values the table of log p(λ, 1) brackets (λ ∈ [−60, 60]) are solved from it; only the others reach the
+    bisection (a broken table would pass the agreement property above through the fallback)."""
+    model = Simulation(problem_with()).model
+    rng = np.random.default_rng(0)
+    P, T = 10.0 ** rng.uniform(-6, 2, 500), 10.0 ** rng.uniform(-3, 3, 500)
+    reached = []
+    model.logit_by_bisection = lambda p, t, e: reached.append(len(p)) or type(model).logit_by_bisection(model, p, t, e)
+    try:
+        lam = model.logit_from_pressure(P, T, 0.9)
+        assert reached == [] and np.all(np.abs(lam) < 60.0)
+        model.logit_from_pressure(np.array([1.0, 1e-30]), np.array([1.0, 1.0]), 0.9)  # λ ≈ −69: outside
+        assert reached == [1]
+    finally:
+        del model.logit_by_bisection

@@ -44,10 +44,13 @@ class NewtonResult:
     r: np.ndarray | None = None
     problem: object = None
     p: np.ndarray | None = None
+    r_at: np.ndarray | None = None  # a copy of the x that r was evaluated at
 
     def residual_at(self, problem, p) -> np.ndarray | None:
-        """R at x if it was evaluated on ``problem`` with the parameters ``p``, else None."""
-        if self.r is None or self.problem is not problem or self.p is None or not np.array_equal(self.p, p):
+        """R at x if it was evaluated at this x (a caller may replace x afterwards), on ``problem`` and with
+        the parameters ``p``; else None."""
+        if self.r is None or self.problem is not problem or self.p is None or self.r_at is None \
+                or self.x is None or not np.array_equal(self.r_at, self.x) or not np.array_equal(self.p, p):
             return None
         return self.r
 
@@ -125,6 +128,7 @@ class NewtonSolver:
     @staticmethod
     def _evaluated_on(result: NewtonResult, problem, p) -> NewtonResult:
         result.problem, result.p = problem, p
+        result.r_at = None if result.x is None else np.array(result.x, float)
         return result
 
 

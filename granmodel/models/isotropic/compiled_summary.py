@@ -4,13 +4,14 @@
 through a few dozen small numpy calls (about 2.5 ms a solution, twice per point with the error
 estimate).  Here the same quantities at the same points with the same rules:
 
-* at the Legendre collocation points — the height integral's nodes on whole mesh intervals
-  (:func:`collocation_rule`) and most of the density peak's scan (:func:`peak_scan`) — the states and λ are
+* at the Legendre collocation points — the height integral's nodes on whole mesh intervals from degree 5
+  up (:func:`interval_rule`) and most of the density peak's scan (:func:`peak_scan`) — the states and λ are
   the solution's own unknowns, taken from X by index; λ there is refined by
   :data:`COLLOCATION_REFINE_STEPS` Newton steps on p(ν(λ), T) = m_t(1 − x) ((5.1)–(5.3)), which the unknown
   satisfies to the solver's tolerance already (the evaluator's four steps from it reach the same root);
 * at the scan's mesh nodes (λ is not an unknown there) and at the Gauss nodes (:data:`HEIGHT_RULE`) of the
-  height integral on [x_i, 0.99], the states and λ are one sparse product with X
+  height integral on [x_i, 0.99] (below degree 5 also on whole intervals), the states and λ are one sparse
+  product with X
   (:meth:`CollocationProblem.interpolation_matrices`, built once per mesh) and λ takes the evaluator's
   four Newton steps;
 * the local quantities — λ, ν, h = T(1 + 4G) (the height's integrand, dz/dx = h/(1 − x)) and dν/dx (from
@@ -21,7 +22,10 @@ estimate).  Here the same quantities at the same points with the same rules:
   (:func:`peak_function`), in place of the evaluator's Chebyshev root.  If it has not converged to
   round-off (last step > :data:`PEAK_STEP_TOLERANCE`) the evaluator's summary is used instead.
 
-Agreement with the evaluator: tests/test_compiled_summary.py (≤ 1e-10 relative on every key).
+Agreement with the evaluator: tests/test_compiled_summary.py (≤ 1e-10 relative on every key) on converged
+solutions.  On an unconverged one (reported as such), whose λ is off the pressure equation, the two steps
+at the collocation points and the evaluator's four can end apart: measured 1e-12 at a residual of 0.13,
+1.4e-7 at 2.9.
 """
 from __future__ import annotations
 
@@ -30,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from granmodel.discretisation.collocation import NumericFunction
-from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, collocation_rule, peak_scan
+from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, interval_rule, peak_scan
 from granmodel.models.outputs import slip_direction_deg
 from granmodel.models.symbolic import lagrange_basis
 
@@ -131,7 +135,8 @@ class IsotropicCompiledSummary:
         # the collocation points' unknowns by index, point by point (the mapped inputs' column-major order)
         states, algebraic = compiled.positions["states"], compiled.positions["algebraic"]
         self._colloc_y, self._colloc_a = states.reshape(-1), algebraic.reshape(-1)
-        self._colloc_x, self._colloc_w = collocation_rule(compiled)
+        self._colloc_x = compiled.collocation_x()
+        self._whole_x, self._whole_w, self._whole_at_collocation = interval_rule(compiled)
         g, wgl = HEIGHT_RULE
         j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
         self._beta_interval = j
@@ -143,6 +148,8 @@ class IsotropicCompiledSummary:
         parts["node_y"], parts["node_a"] = compiled.interpolation_matrices(mesh[self._scan_nodes])
         parts["partial_y"], parts["partial_a"] = compiled.interpolation_matrices(self._partial)
         parts["top_y"], _ = compiled.interpolation_matrices(np.array([1.0]))
+        if not self._whole_at_collocation:  # a low degree: whole intervals by HEIGHT_RULE (interval_rule)
+            parts["whole_y"], parts["whole_a"] = compiled.interpolation_matrices(self._whole_x.ravel())
         ends = np.cumsum([0] + [matrix.shape[0] for matrix in parts.values()])
         self._interpolation = sp.vstack(list(parts.values()), format="csr")
         self._rows = {name: slice(int(a), int(b)) for name, a, b in zip(parts, ends[:-1], ends[1:])}
@@ -153,6 +160,8 @@ class IsotropicCompiledSummary:
         self._point = NumericFunction(point, native=True, map_size=len(self._scan_nodes), shared=(3, 4))
         self._collocation = NumericFunction(collocation, native=True, map_size=N * d, shared=(3, 4))
         self._height = NumericFunction(height, native=True, map_size=len(self._partial), shared=(3, 4))
+        self._height_whole = (None if self._whole_at_collocation else
+                              NumericFunction(height, native=True, map_size=self._whole_x.size, shared=(3, 4)))
         self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start
 
@@ -172,8 +181,10 @@ class IsotropicCompiledSummary:
         h_partial = self._height(at[rows["partial_y"]], at[rows["partial_a"]], self._partial, m_t, e)[0]
         w_top = float(np.exp(at[rows["top_y"]][self._ln_w]))
         h_top = w_top * w_top
-        xc = self._colloc_x
-        whole = ((colloc["h"] - h_top) / (1.0 - xc) * self._colloc_w).sum(axis=1)
+        xw = self._whole_x
+        h_whole = colloc["h"] if self._height_whole is None else self._height_whole(
+            at[rows["whole_y"]], at[rows["whole_a"]], xw.ravel(), m_t, e)[0].reshape(xw.shape)
+        whole = ((h_whole - h_top) / (1.0 - xw) * self._whole_w).sum(axis=1)
         cumulative = np.concatenate([[0.0], np.cumsum(whole)])
         part = float(self._partial_weights @ ((h_partial - h_top) / (1.0 - self._partial)))
         beta = cumulative[self._beta_interval] + part - h_top * np.log1p(-MASS_FRACTION_HEIGHT)

@@ -305,6 +305,7 @@ class IsotropicFreeSurface(Model):
         f = self._functions
         if "height" not in f:
             f["height"] = point_function(self, ("h",))
+        if "collocation" not in f:
             f["collocation"] = point_function(self, COLLOCATION_FIELDS, COLLOCATION_REFINE_STEPS)
         if ("peak", compiled.degree) not in f:
             f["peak", compiled.degree] = peak_function(self, compiled.degree, compiled.tau)

@@ -20,23 +20,35 @@ SUMMARY = COMMON_SUMMARY + (
     Output("mass_flow_tau", "mass flow along τ, ∫ν u_τ dz = m_t u_τ", MASS_FLOW, r"$\int\nu u_\tau\,dz$"),
 )
 __all__ = ["COMMON_PROFILES", "COMMON_SUMMARY", "HEIGHT_RULE", "MASS_FRACTION_HEIGHT", "SUMMARY", "IsotropicOutputs",
-           "collocation_rule", "peak_scan", "scan_points"]
+           "interval_rule", "peak_scan", "scan_points"]
 PROFILE_TOP = 0.9999  # profiles stop at 99.99 % of the mass (z → ∞ at the free surface)
 HEIGHT_RULE_POINTS = 8  # Gauss–Legendre points of the height integral over a part of a mesh interval
 HEIGHT_RULE = np.polynomial.legendre.leggauss(HEIGHT_RULE_POINTS)  # (nodes, weights) on [−1, 1]
 
 
-def collocation_rule(compiled) -> tuple:
-    """(x (N, d), weights (N, d)): the height integral's rule on every whole mesh interval, the d-point
-    Gauss–Legendre rule, whose nodes are the interval's Legendre collocation points — where the solution's
-    own unknowns hold the states and λ (no interpolation).  Its error is O(h^2d), the order of the
-    collocation solution's nodal error; on the θ sweeps' 32×5 mesh it is 1e-13 of β relative to the
-    16-point rule, 7e-10 on a bed of m_t = 20 whose error estimate is 1e-6 (docs/solver.md)."""
+COLLOCATION_RULE_MIN_DEGREE = 5  # from this degree up, whole mesh intervals are integrated at their collocation points
+
+
+def interval_rule(compiled) -> tuple:
+    """(x (N, k), weights (N, k), at_collocation): the height integral's rule on every whole mesh interval.
+
+    From degree :data:`COLLOCATION_RULE_MIN_DEGREE` up: the d-point Gauss–Legendre rule, whose nodes are the
+    interval's Legendre collocation points (``at_collocation`` True) — where the solution's own unknowns hold the
+    states and λ, with no interpolation.  Its error, O(h^2d), is then below the solution's own on the meshes
+    in use: against the 16-point rule, 1e-13 of β on the 32×5 default mesh, 2e-10 on a bed of m_t = 20
+    (error estimate 1e-6); on a coarse 8×5 mesh 3e-8 (the 8-point rule's β 6e-9 from a converged reference).
+    Below that degree the d-point rule is visibly less accurate than the solution on coarse meshes (β 20×
+    worse at 8×2), so :data:`HEIGHT_RULE` on the interpolated solution is used, as on a part of an interval
+    (docs/solver.md)."""
+    h = np.diff(np.asarray(compiled.mesh, float))
+    if compiled.degree < COLLOCATION_RULE_MIN_DEGREE:
+        g, w = HEIGHT_RULE
+        return (np.asarray(compiled.mesh, float)[:-1, None] + h[:, None] * 0.5 * (g + 1.0)[None, :],
+                0.5 * h[:, None] * w[None, :], False)
     g, w = np.polynomial.legendre.leggauss(compiled.degree)
     if not np.allclose(0.5 * (g + 1.0), compiled.tau[1:], rtol=0.0, atol=1e-13):
         raise ValueError("the collocation points are not the Gauss-Legendre points")
-    h = np.diff(np.asarray(compiled.mesh, float))
-    return compiled.collocation_x(), 0.5 * h[:, None] * w[None, :]
+    return compiled.collocation_x(), 0.5 * h[:, None] * w[None, :], True
 
 
 def peak_scan(compiled) -> np.ndarray:
@@ -128,7 +140,7 @@ class IsotropicOutputs(Outputs):
 
     def height(self, x):
         """z(x) = ∫_0^x h/(1−x') dx', with the log singularity at x = 1 subtracted analytically: whole mesh
-        intervals by :func:`collocation_rule`, the part of x's interval by :data:`HEIGHT_RULE`."""
+        intervals by :func:`interval_rule`, the part of x's interval by :data:`HEIGHT_RULE`."""
         x = np.atleast_1d(np.asarray(x, float))
         h_top = float(self._h(np.array([1.0]))[0])
         g, wgl = HEIGHT_RULE
@@ -139,7 +151,7 @@ class IsotropicOutputs(Outputs):
             return 0.5 * (b - a) * (vals @ wgl)
 
         mesh = self.compiled.mesh
-        xc, wc = collocation_rule(self.compiled)  # whole intervals: their collocation points
+        xc, wc, _ = interval_rule(self.compiled)  # whole intervals
         whole = ((self._h(xc.ravel()).reshape(xc.shape) - h_top) / (1.0 - xc) * wc).sum(axis=1)
         cumulative = np.concatenate([[0.0], np.cumsum(whole)])
         i = np.clip(np.searchsorted(mesh, x, side="right") - 1, 0, len(mesh) - 2)

@@ -7,9 +7,8 @@ written symbolically so that they can be differentiated exactly (docs/design.md)
   p(ν, T) = m_t(1 − x) by the evaluator's four Newton steps from the interpolated λ (the local formulas of
   :func:`granmodel.models.isotropic.compiled_summary.point_function`, shared with the compiled summary);
 * u from the base slip conditions (5.11)–(5.12) (``model.base_function``), the mass flows m_t u;
-* β = z(0.99) (:data:`MASS_FRACTION_HEIGHT`) by the evaluator's rules (whole mesh intervals at their
-  collocation points, ``collocation_rule``; the part of an interval by ``HEIGHT_RULE``), with the log
-  singularity at x = 1 subtracted;
+* β = z(0.99) (:data:`MASS_FRACTION_HEIGHT`) by the evaluator's rules (whole mesh intervals by
+  ``interval_rule``; the part of an interval by ``HEIGHT_RULE``), with the log singularity at x = 1 subtracted;
 * the density peak x* (a root of dν/dx, found by a search) linearised by one Newton step
   (:func:`granmodel.models.symbolic.newton_linearised`): ν_max = ν(x*) and β_d = z(x*) then have the
   evaluator's values and exact first derivatives.
@@ -20,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from granmodel.models.isotropic.compiled_summary import FIELD
-from granmodel.models.isotropic.outputs import HEIGHT_RULE, collocation_rule
+from granmodel.models.isotropic.outputs import HEIGHT_RULE, interval_rule
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
 from granmodel.models.symbolic import SymbolicCollocation, gauss_sum, newton_linearised
 
@@ -45,12 +44,12 @@ def symbolic_summary(self, compiled, X, p, outputs, names) -> dict:
     w_top = ca.exp(sc.at(1.0)[0][ln_w])
     h_top = w_top * w_top
     mesh = sc.mesh
-    xc, wc = collocation_rule(compiled)
+    xc, wc, _ = interval_rule(compiled)
 
     def smooth(a, b, bv=None):  # a part of a mesh interval: the evaluator's HEIGHT_RULE
         return gauss_sum(lambda c, cv: (h(c, cv) - h_top) / (1.0 - c), a, b, *HEIGHT_RULE, bv)
 
-    def whole(k):  # a whole mesh interval: its collocation points (collocation_rule)
+    def whole(k):  # a whole mesh interval (interval_rule)
         return sum(float(wk) * (h(float(ck)) - h_top) / (1.0 - float(ck)) for ck, wk in zip(xc[k], wc[k]))
 
     def height(x, xv=None):
