@@ -34,9 +34,10 @@ def interval_rule(compiled) -> tuple:
 
     From degree :data:`COLLOCATION_RULE_MIN_DEGREE` up: the d-point Gauss–Legendre rule, whose nodes are the
     interval's Legendre collocation points (``at_collocation`` True) — where the solution's own unknowns hold the
-    states and λ, with no interpolation.  Its error, O(h^2d), is then below the solution's own on the meshes
-    in use: against the 16-point rule, 1e-13 of β on the 32×5 default mesh, 2e-10 on a bed of m_t = 20
-    (error estimate 1e-6); on a coarse 8×5 mesh 3e-8 (the 8-point rule's β 6e-9 from a converged reference).
+    states and λ, with no interpolation.  Its error, O(h^2d), is below the solution's own from 16 intervals
+    on: against the 16-point rule, 1e-13 of β on the 32×5 default mesh, 2e-10 on a bed of m_t = 20 (error
+    estimate 1e-6); on a coarse 8×5 mesh it dominates, β 3e-8 from a converged reference against 6e-9 with
+    the 8-point rule.
     Below that degree the d-point rule is visibly less accurate than the solution on coarse meshes (β 20×
     worse at 8×2), so :data:`HEIGHT_RULE` on the interpolated solution is used, as on a part of an interval
     (docs/solver.md)."""
