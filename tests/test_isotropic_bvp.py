@@ -219,3 +219,26 @@ def test_density_from_pressure_uses_its_table_inside_it():
         assert reached == [1]
     finally:
         del model.logit_by_bisection
+
+
+@pytest.mark.parametrize("holdup,e", [(5.0, 0.9), (0.5, 0.6), (20.0, 0.99)])
+def test_the_cold_guess_table_of_isothermal_dissipation_matches_the_direct_rates(holdup, e):
+    """The cold guess tabulates the isothermal dissipation rate once as w³ψ(m_t(1 − x)/w²) (the closure is
+    homogeneous in T: p ∝ T, Γ ∝ T^{3/2} at fixed ν); at every grid temperature it matches the rate computed
+    directly to 1e-4 relative, and a closure without that scaling gets the direct rates."""
+    model = Simulation(problem_with(bed__mass_holdup=holdup, particles__restitution=e)).model
+    assert model.homogeneous_in_temperature(e)
+    xs = (1.0 - np.linspace(0.0, 1.0, 101) ** 2)[::-1]
+    ws = np.exp(np.linspace(np.log(1e-3), np.log(1e3), 25))
+    table = model.isothermal_rates(xs, holdup, e, (1e-3, 1e3))(ws)
+    model.homogeneous_in_temperature = lambda e: False  # as for a closure without the scaling: direct rates
+    try:
+        direct = model.isothermal_rates(xs, holdup, e, (1e-3, 1e3))(ws)
+    finally:
+        del model.homogeneous_in_temperature
+    P = holdup * (1.0 - xs[:-1])  # the direct rates are −m_t Γ/ν with ν from p(ν, w²) = m_t(1 − x)
+    nu, free = model.packing(model.logit_from_pressure(P, ws[3] ** 2, e))
+    expected = -holdup * model.closure.dissipation(nu, ws[3] ** 2, e, free) / nu
+    np.testing.assert_allclose(direct[3, :-1], expected, rtol=1e-13)
+    assert np.all(table[:, -1] == 0.0) and np.all(direct[:, -1] == 0.0) and np.all(table[:, :-1] > 0.0)
+    assert np.max(np.abs(table - direct) / np.maximum(np.abs(direct), 1e-300)) < 1e-4

@@ -55,6 +55,7 @@ from granmodel.models.isotropic.outputs import COMMON_PROFILES, SUMMARY, Isotrop
 BASE_OUTPUTS = ("u", "q0", "M", "F", "D")  # base_function's outputs, in order
 GUESS_POINTS = 101  # the cold guess's dissipation integral (x = 1 − s², s uniform); 401 gave the same iterations
 GUESS_XTOL = 1e-4  # its base temperature's tolerance in ln w, far below the isothermal guess's own error
+GUESS_TABLE_STEP = 0.05  # ln s steps of its table of the isothermal dissipation rate (isothermal_rates)
 LOGIT_NEWTON_STEPS = 3  # after logit_from_pressure's table or bisection
 LOGIT_TABLE = np.linspace(-60.0, 60.0, 1201)  # λ of logit_from_pressure's table of log p(λ, T = 1), steps of 0.1
 LOGIT_TOLERANCE = 1e-12  # |log p − log pressure| / max(1, |log pressure|) that the table's Newton steps must meet
@@ -323,6 +324,51 @@ class IsotropicFreeSurface(Model):
         rate[inside] = -m_t * self.closure.dissipation(nu, w[inside] ** 2, e, free) / nu
         return rate
 
+    def homogeneous_in_temperature(self, e: float) -> bool:
+        """Whether p ∝ T and Γ ∝ T^{3/2} at fixed ν for this closure — kinetic theory's scaling ((2.29), (2.49)),
+        checked at a few densities (a plugin closure need not have it)."""
+        nu = self.closure.packing_limit * np.array([1e-6, 1e-2, 0.3, 0.8, 0.95])
+        free = 1.0 - nu / self.closure.packing_limit
+        c = self.closure
+        with np.errstate(all="ignore"):
+            p1, p4 = c.pressure(nu, 1.0, e, free), c.pressure(nu, 4.0, e, free)
+            g1, g4 = c.dissipation(nu, 1.0, e, free), c.dissipation(nu, 4.0, e, free)
+        return bool(np.all(np.isfinite([p1, p4, g1, g4])) and np.allclose(p4, 4.0 * p1, rtol=1e-12, atol=0.0)
+                    and np.allclose(g4, 8.0 * g1, rtol=1e-12, atol=0.0) and np.all(g1 < 0.0))
+
+    def isothermal_rates(self, xs: np.ndarray, m_t: float, e: float, w_range: tuple):
+        """ws ↦ (len(ws), len(xs)): the dissipation rate −m_t Γ/ν of isothermal beds at T = w² for w in
+        ``w_range`` (the cold guess).  Where the closure is homogeneous in T (:meth:`homogeneous_in_temperature`),
+        ν depends on x and w only through s = m_t(1 − x)/w², so rate(x; w) = w³ ψ(s) with one function ψ:
+        tabulated once on ln s in steps of :data:`GUESS_TABLE_STEP` and interpolated as ln(ψ/s) (smooth: ψ ∝ s
+        in both the dilute and the dense limit; relative error below 1e-5).  Otherwise each rate directly."""
+        inside = xs < 1.0
+
+        def direct(ws):
+            w = np.asarray(ws, float)[:, None] * np.ones_like(xs)[None, :]
+            return self._dissipation_profile(np.broadcast_to(xs, w.shape), w, m_t, e)
+
+        if not self.homogeneous_in_temperature(e):
+            return direct
+        low = np.log(m_t * np.min(1.0 - xs[inside])) - 2.0 * np.log(w_range[1])
+        high = np.log(m_t) - 2.0 * np.log(w_range[0])
+        ell = np.arange(low - GUESS_TABLE_STEP, high + 2.0 * GUESS_TABLE_STEP, GUESS_TABLE_STEP)
+        s = np.exp(ell)
+        nu, free = self.packing(self.logit_from_pressure(s, 1.0, e))
+        psi = -m_t * self.closure.dissipation(nu, 1.0, e, free) / nu
+        if not np.all(np.isfinite(psi) & (psi > 0.0)):
+            return direct
+        shape = np.log(psi) - ell
+
+        def tabulated(ws):
+            w = np.asarray(ws, float)[:, None]
+            rate = np.zeros((len(w), len(xs)))
+            ln_s = np.log(m_t * (1.0 - xs[inside]))[None, :] - 2.0 * np.log(w)
+            rate[:, inside] = w ** 3 * np.exp(np.interp(ln_s, ell, shape) + ln_s)
+            return rate
+
+        return tabulated
+
     def initial_guess(self, sim, mass_holdup: float | None = None) -> np.ndarray:
         """Isothermal bed whose total dissipation matches the base supply; q from dq/dx."""
         m_t = sim.problem.bed.mass_holdup if mass_holdup is None else mass_holdup
@@ -330,23 +376,24 @@ class IsotropicFreeSurface(Model):
         p = sim.parameters_with(m_t=m_t)
         xs = 1.0 - np.linspace(0.0, 1.0, GUESS_POINTS) ** 2  # fine near the free surface
         xs = xs[::-1]
+        grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
+        rates = self.isothermal_rates(xs, m_t, e, (1e-3, 1e3))
 
         def mismatches(logws):  # log supply − log dissipation at each base temperature, in one vectorised pass
-            w = np.exp(np.asarray(logws, float))[:, None] * np.ones_like(xs)[None, :]
-            rates = self._dissipation_profile(np.broadcast_to(xs, w.shape), w, m_t, e)
-            supplies = np.array([self.base_values(wk, p)["q0"] for wk in w[:, 0]])
-            return np.log(np.maximum(supplies, 1e-300)) - np.log(np.maximum(np.trapezoid(rates, xs, axis=1), 1e-300))
+            ws = np.exp(np.asarray(logws, float))
+            supplies = np.array([self.base_values(wk, p)["q0"] for wk in ws])
+            dissipated = np.trapezoid(rates(ws), xs, axis=1)
+            return np.log(np.maximum(supplies, 1e-300)) - np.log(np.maximum(dissipated, 1e-300))
 
         def mismatch(logw):
             return float(mismatches([logw])[0])
 
-        grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
         vals = mismatches(grid)
         sign = np.nonzero(np.diff(np.sign(vals)) != 0)[0]
         logw = (brentq(mismatch, grid[sign[0]], grid[sign[0] + 1], xtol=GUESS_XTOL) if len(sign)
                 else grid[np.argmin(np.abs(vals))])
         w = np.exp(logw)
-        rate = self._dissipation_profile(xs, np.full_like(xs, w), m_t, e)
+        rate = rates([w])[0]
         q_of_x = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(xs))])
         q_of_x = q_of_x[-1] - q_of_x
         return self.pack_profile(sim.compiled, lambda x: (np.full_like(x, w), np.interp(x, xs, q_of_x)), m_t, e)
