@@ -231,7 +231,8 @@ def dimensional(value, unit: str, field: str = "") -> float:
     if isinstance(value, str):
         try:
             value = ureg.Quantity(value)
-        except (pint.errors.PintError, ValueError, TypeError, AttributeError, SyntaxError, KeyError) as exc:
+        except Exception as exc:  # noqa: BLE001 - any unreadable string (pint's parser may also raise
+            # tokenize.TokenError, AssertionError or ZeroDivisionError on garbage, e.g. '(2 mm' or 'k/0')
             raise ValueError(f"{what}expects a {_dimension_name(expected)}: a number in {expected:~P} or a "
                              f"quantity such as {example or unit}; cannot read '{value}' ({exc})") from None
     if isinstance(value, pint.Quantity):

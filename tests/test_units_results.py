@@ -124,6 +124,11 @@ def test_quantity_strings_equal_si_numbers():
     ("particles", "diameter_m", "0.002", "expects a length"),  # a number in a string is not a length
     ("vibration", "frequency_hz", "40 m", "expects a frequency"),
     ("vibration", "amplitude_n_m", "half a mm", "cannot read"),
+    # strings on which pint's parser raises tokenize.TokenError, AssertionError, ZeroDivisionError (a fuzzed
+    # config found the first: it escaped as a TokenError instead of a validation error naming the field)
+    ("vibration", "amplitude_n_m", "(2 mm", "cannot read"),
+    ("vibration", "amplitude_n_m", "\rR5x$!P", "cannot read"),
+    ("particles", "diameter_m", "k/0", "cannot read"),
     ("bed", "mass_holdup", "3 m", "a hold-up is m_t"),
     ("bed", "mass_holdup", "5", "not a"),
     ("bed", "gravity_m_s2", "9.81 m/s", "expects a acceleration"),
