@@ -136,7 +136,7 @@ class IsotropicCompiledSummary:
         states, algebraic = compiled.positions["states"], compiled.positions["algebraic"]
         self._colloc_y, self._colloc_a = states.reshape(-1), algebraic.reshape(-1)
         self._colloc_x = compiled.collocation_x()
-        self._whole_x, self._whole_w, self._whole_at_collocation = interval_rule(compiled)
+        self._whole_x, self._whole_w, whole_at_collocation = interval_rule(compiled)
         g, wgl = HEIGHT_RULE
         j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
         self._beta_interval = j
@@ -144,23 +144,22 @@ class IsotropicCompiledSummary:
         self._partial_weights = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * wgl
         # what is interpolated — the states and λ at the scan's nodes and at the partial interval's Gauss nodes,
         # the states at the top — as one sparse product with X, cut into those parts by name
-        parts = {"node_y": None, "node_a": None, "partial_y": None, "partial_a": None, "top_y": None}
-        parts["node_y"], parts["node_a"] = compiled.interpolation_matrices(mesh[self._scan_nodes])
-        parts["partial_y"], parts["partial_a"] = compiled.interpolation_matrices(self._partial)
-        parts["top_y"], _ = compiled.interpolation_matrices(np.array([1.0]))
-        if not self._whole_at_collocation:  # a low degree: whole intervals by HEIGHT_RULE (interval_rule)
-            parts["whole_y"], parts["whole_a"] = compiled.interpolation_matrices(self._whole_x.ravel())
+        self._scan_x = mesh[self._scan_nodes]
+        parts = dict(zip(("node_y", "node_a"), compiled.interpolation_matrices(self._scan_x)))
+        parts.update(zip(("partial_y", "partial_a"), compiled.interpolation_matrices(self._partial)))
+        parts["top_y"] = compiled.interpolation_matrices(np.array([1.0]))[0]
+        if not whole_at_collocation:  # a low degree: whole intervals by HEIGHT_RULE (interval_rule)
+            parts.update(zip(("whole_y", "whole_a"), compiled.interpolation_matrices(self._whole_x.ravel())))
         ends = np.cumsum([0] + [matrix.shape[0] for matrix in parts.values()])
         self._interpolation = sp.vstack(list(parts.values()), format="csr")
         self._rows = {name: slice(int(a), int(b)) for name, a, b in zip(parts, ends[:-1], ends[1:])}
-        self._scan_x = mesh[self._scan_nodes]
         self._colloc_x_flat = self._colloc_x.ravel()
         self._m_t, self._e = (model.parameters.slice(name).start for name in ("m_t", "e"))
         # m_t, e given once for all points of a map
         self._point = NumericFunction(point, native=True, map_size=len(self._scan_nodes), shared=(3, 4))
         self._collocation = NumericFunction(collocation, native=True, map_size=N * d, shared=(3, 4))
         self._height = NumericFunction(height, native=True, map_size=len(self._partial), shared=(3, 4))
-        self._height_whole = (None if self._whole_at_collocation else
+        self._height_whole = (None if whole_at_collocation else
                               NumericFunction(height, native=True, map_size=self._whole_x.size, shared=(3, 4)))
         self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start

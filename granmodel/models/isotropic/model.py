@@ -220,9 +220,7 @@ class IsotropicFreeSurface(Model):
             k = np.clip(k, 1, len(LOGIT_TABLE) - 1)
             lo, hi = LOGIT_TABLE[k - 1], LOGIT_TABLE[k]
             lam = lo + (target - table[k - 1]) / (table[k] - table[k - 1]) * (hi - lo)
-            for _ in range(LOGIT_NEWTON_STEPS):
-                step = self.refine_logit(lam, pressure, T, e, steps=1)
-                lam = np.where(np.isfinite(step) & (step >= lo) & (step <= hi), step, lam)
+            lam = self._newton_in_bracket(lam, lo, hi, pressure, T, e)
             log_p = np.log(pressure)
             met = np.abs(self.log_pressure(lam, T, e) - log_p) <= LOGIT_TOLERANCE * np.maximum(1.0, np.abs(log_p))
         redo = ~(found & met)
@@ -246,10 +244,14 @@ class IsotropicFreeSurface(Model):
                 above = self.log_pressure(mid, T, e) > np.log(pressure)
                 hi = np.where(above, mid, hi)
                 lo = np.where(above, lo, mid)
-            lam = 0.5 * (lo + hi)
-            for _ in range(LOGIT_NEWTON_STEPS):
-                step = self.refine_logit(lam, pressure, T, e, steps=1)
-                lam = np.where(np.isfinite(step) & (step >= lo) & (step <= hi), step, lam)
+            return self._newton_in_bracket(0.5 * (lo + hi), lo, hi, pressure, T, e)
+
+    def _newton_in_bracket(self, lam, lo, hi, pressure, T, e):
+        """:data:`LOGIT_NEWTON_STEPS` Newton steps (:meth:`refine_logit`) from λ, each kept only if finite and
+        inside [lo, hi] (logit_from_pressure's table cell, logit_by_bisection's bracket)."""
+        for _ in range(LOGIT_NEWTON_STEPS):
+            step = self.refine_logit(lam, pressure, T, e, steps=1)
+            lam = np.where(np.isfinite(step) & (step >= lo) & (step <= hi), step, lam)
         return lam
 
     def log_pressure(self, lam, T, e):
@@ -376,8 +378,9 @@ class IsotropicFreeSurface(Model):
         p = sim.parameters_with(m_t=m_t)
         xs = 1.0 - np.linspace(0.0, 1.0, GUESS_POINTS) ** 2  # fine near the free surface
         xs = xs[::-1]
-        grid = np.linspace(np.log(1e-3), np.log(1e3), 25)
-        rates = self.isothermal_rates(xs, m_t, e, (1e-3, 1e3))
+        w_range = (1e-3, 1e3)  # the base temperatures the guess searches
+        grid = np.linspace(np.log(w_range[0]), np.log(w_range[1]), 25)
+        rates = self.isothermal_rates(xs, m_t, e, w_range)
 
         def mismatches(logws):  # log supply − log dissipation at each base temperature, in one vectorised pass
             ws = np.exp(np.asarray(logws, float))
