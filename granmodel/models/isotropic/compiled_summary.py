@@ -29,10 +29,13 @@ at the collocation points and the evaluator's four can end apart: measured 1e-12
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from granmodel.discretisation import native
 from granmodel.discretisation.collocation import NumericFunction
 from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, interval_rule, peak_scan
 from granmodel.models.outputs import slip_direction_deg
@@ -45,6 +48,8 @@ COLLOCATION_REFINE_STEPS = 2  # at the collocation points, from λ that solves t
 POINT_FIELDS = ("w", "q", "nu", "free", "h", "slope")  # rows of point_function's output, by name: FIELD[name]
 FIELD = {name: row for row, name in enumerate(POINT_FIELDS)}
 COLLOCATION_FIELDS = ("nu", "h", "slope")  # the fields the summary takes at the collocation points
+PASS_OUTPUTS = ("scan_slope", "scan_nu", "z_nodes", "scalars")  # the first pass's outputs, in order
+PASS_SCALARS = ("beta", "w0", "q0", "nu0", "w_top", "h_top", "u_t", "u_tau")  # its scalars, in order
 
 
 def point_function(model, fields=POINT_FIELDS, refine_steps: int = REFINE_STEPS) -> ca.Function:
@@ -112,16 +117,26 @@ def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
     return ca.Function("iso_peak", [Y, A, a, b, lo, hi, m_t, e, z_a, h_top], [x, local(x)[FIELD["nu"]], z, last])
 
 
+def _sparse_dm(matrix: sp.spmatrix) -> ca.DM:
+    """A scipy sparse matrix as a CasADi DM of the same pattern (column-compressed, as CasADi stores it)."""
+    csc = sp.csc_matrix(matrix)
+    csc.sort_indices()
+    pattern = ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
+    return ca.DM(pattern, csc.data.tolist())
+
+
 class IsotropicCompiledSummary:
     """The summary of :class:`IsotropicOutputs` for any solution X on one compiled mesh (module docstring).
 
     ``point``: :func:`point_function` (every field, four steps) for the scan's mesh nodes; ``collocation``:
     the fields ν, h, dν/dx with :data:`COLLOCATION_REFINE_STEPS` for the collocation points; ``height``: h
-    (four steps) for the partial interval's Gauss nodes; ``peak``: :func:`peak_function`."""
+    (four steps) for the partial interval's Gauss nodes; ``peak``: :func:`peak_function`; ``slip``: (w(0), p) ↦
+    the slip u at the base (:meth:`IsotropicFreeSurface.slip_function`)."""
 
     def __init__(self, model, compiled, point: ca.Function, collocation: ca.Function, height: ca.Function,
-                 peak: ca.Function):
+                 peak: ca.Function, slip: ca.Function):
         self.model, self.compiled = model, compiled
+        self._functions = {"point": point, "collocation": collocation, "height": height, "slip": slip}
         self._peak = NumericFunction(peak, native=True)  # numbers in and out without DM conversions
         mesh = np.asarray(compiled.mesh, float)
         self.mesh = mesh
@@ -132,93 +147,117 @@ class IsotropicCompiledSummary:
         in_scan = in_scan.reshape(N, d + 1)
         self._scan_nodes = np.nonzero(in_scan[:, 0])[0]  # mesh nodes of the scan (from the floor x = 0)
         self._in_scan = in_scan
-        # the collocation points' unknowns by index, point by point (the mapped inputs' column-major order)
-        states, algebraic = compiled.positions["states"], compiled.positions["algebraic"]
-        self._colloc_y, self._colloc_a = states.reshape(-1), algebraic.reshape(-1)
         self._colloc_x = compiled.collocation_x()
-        self._whole_x, self._whole_w, whole_at_collocation = interval_rule(compiled)
+        self._whole_x, self._whole_w, self._whole_at_collocation = interval_rule(compiled)
         g, wgl = HEIGHT_RULE
         j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
         self._beta_interval = j
         self._partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]
         self._partial_weights = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * wgl
-        # what is interpolated — the states and λ at the scan's nodes and at the partial interval's Gauss nodes,
-        # the states at the top — as one sparse product with X, cut into those parts by name
         self._scan_x = mesh[self._scan_nodes]
-        parts = dict(zip(("node_y", "node_a"), compiled.interpolation_matrices(self._scan_x)))
-        parts.update(zip(("partial_y", "partial_a"), compiled.interpolation_matrices(self._partial)))
-        parts["top_y"] = compiled.interpolation_matrices(np.array([1.0]))[0]
-        if not whole_at_collocation:  # a low degree: whole intervals by HEIGHT_RULE (interval_rule)
-            parts.update(zip(("whole_y", "whole_a"), compiled.interpolation_matrices(self._whole_x.ravel())))
-        ends = np.cumsum([0] + [matrix.shape[0] for matrix in parts.values()])
-        self._interpolation = sp.vstack(list(parts.values()), format="csr")
-        self._rows = {name: slice(int(a), int(b)) for name, a, b in zip(parts, ends[:-1], ends[1:])}
-        self._colloc_x_flat = self._colloc_x.ravel()
         self._m_t, self._e = (model.parameters.slice(name).start for name in ("m_t", "e"))
-        # m_t, e given once for all points of a map
-        self._point = NumericFunction(point, native=True, map_size=len(self._scan_nodes), shared=(3, 4))
-        self._collocation = NumericFunction(collocation, native=True, map_size=N * d, shared=(3, 4))
-        self._height = NumericFunction(height, native=True, map_size=len(self._partial), shared=(3, 4))
-        self._height_whole = (None if whole_at_collocation else
-                              NumericFunction(height, native=True, map_size=self._whole_x.size, shared=(3, 4)))
         self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start
+        self._passes = {}  # native-code mode -> the first pass (_first_pass), built on first use
+
+    def _first_pass(self) -> NumericFunction:
+        """(X, p) ↦ every point value the summary takes, in one call (:meth:`_build_first_pass`), built once per
+        native-code mode."""
+        current = native.mode()
+        found = self._passes.get(current)
+        if found is None:
+            found = self._passes[current] = self._build_first_pass(current)
+        return found
+
+    def _build_first_pass(self, current: str) -> NumericFunction:
+        """One MX function of (X, p) calling the point functions (native code where the mode allows, mapped
+        over their points) on what they take — at the collocation points the unknowns by index; at the scan's
+        mesh nodes, the partial interval's Gauss nodes, the top (and below degree 5 the whole intervals' Gauss
+        nodes) the states and λ as one sparse product with X (:meth:`CollocationProblem.interpolation_matrices`)
+        — and doing the sums of the height integral, so that a summary is this call, the choice of the peak's
+        bracket and the peak's call.  Outputs (:data:`PASS_OUTPUTS`): dν/dx and ν on :attr:`scan`, the height
+        z at every mesh node (the integral's sums interval by interval), and the scalars of
+        :data:`PASS_SCALARS`: β = z(0.99) ((5.1)'s heights, log singularity at x = 1 subtracted), T^½ and q at
+        the floor, ν at the floor, T^½ at the top, h_top = T(1), and the slip u_t, u_τ."""
+        compiled, model, f = self.compiled, self.model, self._functions
+        ns, na = model.states.size, model.algebraics.size
+        X, p = ca.MX.sym("X", compiled.n_unknowns), ca.MX.sym("p", model.parameters.size)
+        m_t, e = p[self._m_t], p[self._e]
+        N, d = self._colloc_x.shape
+
+        def mapped(name, y, a, x):  # the point function over the columns of y, a and the points x; m_t, e once
+            fn = native.compiled(f[name], current)
+            n = len(x)
+            return fn.map(n, [False, False, False, True, True], [False])(
+                ca.reshape(y, ns, n), ca.reshape(a, na, n), ca.DM(np.asarray(x, float)).T, m_t, e)
+
+        states, algebraic = compiled.positions["states"], compiled.positions["algebraic"]
+        colloc = mapped("collocation", X[states.reshape(-1).tolist()], X[algebraic.reshape(-1).tolist()],
+                        self._colloc_x.ravel())  # (fields, N·d), point k = interval k // d, point k % d
+        matrices = {"node": compiled.interpolation_matrices(self._scan_x),
+                    "partial": compiled.interpolation_matrices(self._partial),
+                    "top": compiled.interpolation_matrices(np.array([1.0]))}
+        if not self._whole_at_collocation:
+            matrices["whole"] = compiled.interpolation_matrices(self._whole_x.ravel())
+        at = {name: tuple(ca.mtimes(_sparse_dm(m), X) for m in pair) for name, pair in matrices.items()}
+        nodes = mapped("point", *at["node"], self._scan_x)  # (POINT_FIELDS, scan nodes)
+        w_top = ca.exp(at["top"][0][self._ln_w])
+        h_top = w_top * w_top
+        if self._whole_at_collocation:
+            h_whole = colloc[COLLOCATION_FIELDS.index("h"), :].T
+        else:
+            h_whole = mapped("height", *at["whole"], self._whole_x.ravel()).T
+        xw, ww = self._whole_x.ravel(), self._whole_w.ravel()
+        integrand = (h_whole - h_top) * ca.DM(ww / (1.0 - xw))  # point by point, interval-major
+        per_interval = ca.mtimes(ca.DM(np.kron(np.eye(N), np.ones((1, xw.size // N)))), integrand)
+        z_nodes = ca.mtimes(ca.DM(np.tril(np.ones((N + 1, N)), -1)), per_interval)  # z at the mesh nodes
+        h_partial = mapped("height", *at["partial"], self._partial).T
+        part = ca.dot(ca.DM(self._partial_weights / (1.0 - self._partial)), h_partial - h_top)
+        beta = z_nodes[self._beta_interval] + part - h_top * np.log1p(-MASS_FRACTION_HEIGHT)
+        # the scan: per interval its mesh node (if in the scan) then its d collocation points, up to PROFILE_TOP
+        grid = np.full((N, d + 1), -1, int)
+        grid[self._scan_nodes, 0] = np.arange(len(self._scan_nodes))
+        grid[:, 1:] = len(self._scan_nodes) + np.arange(N * d).reshape(N, d)
+        order = grid[self._in_scan].tolist()
+
+        def on_scan(node_field, colloc_field):
+            return ca.vertcat(nodes[FIELD[node_field], :].T, colloc[COLLOCATION_FIELDS.index(colloc_field), :].T)[order]
+
+        w0 = nodes[FIELD["w"], 0]  # the first scan node is the floor x = 0
+        u = f["slip"](w0, p)
+        scalars = {"beta": beta, "w0": w0, "q0": nodes[FIELD["q"], 0], "nu0": nodes[FIELD["nu"], 0], "w_top": w_top,
+                   "h_top": h_top, "u_t": u[0], "u_tau": u[1]}
+        outputs = [on_scan("slope", "slope"), on_scan("nu", "nu"), z_nodes, ca.vertcat(*[scalars[k] for k in PASS_SCALARS])]
+        return NumericFunction(ca.Function("iso_summary_points", [X, p], outputs, ["X", "p"], list(PASS_OUTPUTS)))
 
     def __call__(self, X: np.ndarray, p, fallback) -> dict:
         """The summary of X (parameters p); ``fallback()`` gives the evaluator's summary where the peak
         iteration does not converge."""
         X = np.asarray(X, float).ravel()
         pv = np.asarray(p, float).ravel()
-        m_t, e = float(pv[self._m_t]), float(pv[self._e])
-        N, d = self._colloc_x.shape
-        # the mapped outputs are (fields, points) column-major: point by point
-        colloc = self._collocation(X[self._colloc_y], X[self._colloc_a], self._colloc_x_flat, m_t, e)[0]
-        colloc = dict(zip(COLLOCATION_FIELDS, colloc.reshape(len(COLLOCATION_FIELDS), -1, order="F").reshape(-1, N, d)))
-        at, rows = self._interpolation @ X, self._rows
-        nodes = self._point(at[rows["node_y"]], at[rows["node_a"]], self._scan_x, m_t, e)[0].reshape(
-            len(POINT_FIELDS), -1, order="F")
-        h_partial = self._height(at[rows["partial_y"]], at[rows["partial_a"]], self._partial, m_t, e)[0]
-        w_top = float(np.exp(at[rows["top_y"]][self._ln_w]))
-        h_top = w_top * w_top
-        xw = self._whole_x
-        h_whole = colloc["h"] if self._height_whole is None else self._height_whole(
-            at[rows["whole_y"]], at[rows["whole_a"]], xw.ravel(), m_t, e)[0].reshape(xw.shape)
-        whole = ((h_whole - h_top) / (1.0 - xw) * self._whole_w).sum(axis=1)
-        cumulative = np.concatenate([[0.0], np.cumsum(whole)])
-        part = float(self._partial_weights @ ((h_partial - h_top) / (1.0 - self._partial)))
-        beta = cumulative[self._beta_interval] + part - h_top * np.log1p(-MASS_FRACTION_HEIGHT)
-        w0, q0, nu0 = (float(nodes[FIELD[f], 0]) for f in ("w", "q", "nu"))  # the first node is the floor x = 0
-        s_scan = self._on_scan(nodes[FIELD["slope"]], colloc["slope"])
-        nu_scan = self._on_scan(nodes[FIELD["nu"]], colloc["nu"])
+        s_scan, nu_scan, z_nodes, values = self._first_pass()(X, pv)
+        s = dict(zip(PASS_SCALARS, values.tolist()))
         down = np.nonzero((s_scan[:-1] > 0) & (s_scan[1:] <= 0))[0]
         if len(down) == 0:
-            nu_max, beta_d = nu0, 0.0
+            nu_max, beta_d = s["nu0"], 0.0
         else:
+            d = self.compiled.degree
             k = int(down[np.argmax(nu_scan[down])])
             lo, hi = float(self.scan[k]), float(self.scan[k + 1])
             i = k // (d + 1)  # the scan runs interval by interval: node i, then interval i's d Legendre points
             a, b = float(self.mesh[i]), float(self.mesh[i + 1])
-            Yi = X[self._interval_states[i]].ravel()
-            Ai = X[self._interval_algebraic[i]].ravel()
-            x_star, nu_star, z_star, last = (float(v[0]) for v in self._peak(Yi, Ai, a, b, lo, hi, m_t, e,
-                                                                              cumulative[i], h_top))
+            m_t, e = float(pv[self._m_t]), float(pv[self._e])
+            _, nu_max, beta_d, last = (float(v[0]) for v in self._peak(
+                X[self._interval_states[i]].ravel(), X[self._interval_algebraic[i]].ravel(), a, b, lo, hi, m_t, e,
+                float(z_nodes[i]), s["h_top"]))
             if not abs(last) <= PEAK_STEP_TOLERANCE * (b - a):
                 return fallback()
-            nu_max, beta_d = nu_star, z_star
-        u = self.model.base_values(w0, pv)["u"]
+        w0, w_top, u_t, u_tau, m_t = s["w0"], s["w_top"], s["u_t"], s["u_tau"], float(pv[self._m_t])
         return {
             "T_sqrt_base": w0, "T_sqrt_top": w_top, "T_base": w0 ** 2, "T_top": w_top ** 2,
-            "nu_base": nu0, "nu_max": nu_max, "beta_d": beta_d, "beta": float(beta),
-            "u_t": float(u[0]), "u_tau": float(u[1]), "slip": float(np.hypot(u[0], u[1])),
-            "slip_direction_deg": slip_direction_deg(u[0], u[1], w0), "q_base": q0,
-            "mass_flow_t": m_t * float(u[0]), "mass_flow_tau": m_t * float(u[1]),
+            "nu_base": s["nu0"], "nu_max": nu_max, "beta_d": beta_d, "beta": s["beta"],
+            "u_t": u_t, "u_tau": u_tau, "slip": math.hypot(u_t, u_tau),
+            "slip_direction_deg": slip_direction_deg(u_t, u_tau, w0), "q_base": s["q0"],
+            "mass_flow_t": m_t * u_t, "mass_flow_tau": m_t * u_tau,
         }
 
-    def _on_scan(self, at_nodes: np.ndarray, at_collocation: np.ndarray) -> np.ndarray:
-        """A field on :attr:`scan` from its values at the scan's mesh nodes and at every collocation point
-        (N, d): interval by interval, the node then its Legendre points."""
-        N, d = at_collocation.shape
-        grid = np.empty((N, d + 1))
-        grid[self._scan_nodes, 0] = at_nodes
-        grid[:, 1:] = at_collocation
-        return grid[self._in_scan]

@@ -168,6 +168,14 @@ class IsotropicFreeSurface(Model):
             self._functions[key] = ca.Function("base", [w0, p], ca.cse(outputs) if symbols is ca.MX else outputs)
         return self._functions[key]
 
+    def slip_function(self) -> ca.Function:
+        """(w(0), p) ↦ the slip u (3,) at the base: :meth:`base_function`'s first output alone, in the MX form (the
+        graph holds only what u needs: the moments of (5.11)–(5.12), not the transfer rates), built once."""
+        if "slip" not in self._functions:
+            w0, p = ca.MX.sym("w0"), ca.MX.sym("p", self.parameters.size)
+            self._functions["slip"] = ca.Function("slip", [w0, p], [self.base_state(w0, p)["u"]])
+        return self._functions["slip"]
+
     def base_values(self, w0: float, p) -> dict:
         """:meth:`base_function` at numbers, numpy in and out: u (3,), q0, M (3,), F and D (3, 3) by name.  The
         MX build without DM conversions (p holds the wall's rule): ~0.03 ms a call instead of ~0.5 ms."""
@@ -316,7 +324,7 @@ class IsotropicFreeSurface(Model):
         # fine and the half mesh), the most recent few kept
         return recall(f.setdefault("summaries", OrderedDict()), id(compiled),
                       lambda: IsotropicCompiledSummary(self, compiled, self.local_function(), f["collocation"], f["height"],
-                                                       f["peak", compiled.degree]),
+                                                       f["peak", compiled.degree], self.slip_function()),
                       COMPILED_SUMMARIES_KEPT, valid=lambda summary: summary.compiled is compiled)
 
     def _dissipation_profile(self, x, w, m_t, e):
