@@ -52,15 +52,20 @@ def test_the_assembled_jacobian_is_the_whole_graphs_ad(solved):
 
 
 def test_the_evaluated_residual_is_the_symbolic_graphs(solved):
-    """Newton's R (the intervals' SX graph and the ends', MX for a model with vectorised ends) equals the one SX
-    graph that design and sensitivities embed, at the solution and off it."""
+    """Newton's R (the intervals' rows and the ends': MX, native code where it is compiled, for a model with
+    vectorised ends as both built-in ones declare; SX in the VM for one without) equals the one SX graph that
+    design and sensitivities embed, at the solution and off it."""
     sim, X, Y, p = solved
+    assert sim.model.vectorised_ends
+    scalar = type(sim.model)(sim.model.closure, sim.model.boundary_cls, sim.model.n_nodes, tuple(sim.model.structure.items()))
+    scalar.vectorised_ends = False  # this instance only: the scalar SX ends
     c = sim.compiled
-    assert c.model.vectorised_ends == (sim.model_cls.name == "isotropic")
-    for point in (X, Y):
-        expected = np.asarray(c.residual(point, p)).ravel()
-        got = c.residual_values(point, p)
-        assert np.max(np.abs(got - expected)) <= 1e-13 * max(1.0, np.max(np.abs(expected)))
+    for problem in (c, CollocationProblem(scalar, c.n_intervals, c.degree, c.mesh)):
+        assert problem.model.vectorised_ends == (problem is c)
+        for point in (X, Y):
+            expected = np.asarray(c.residual(point, p)).ravel()
+            for got in (problem.residual_values(point, p), problem.residual_and_jacobian(point, p)[0]):
+                assert np.max(np.abs(got - expected)) <= 1e-13 * max(1.0, np.max(np.abs(expected)))
 
 
 def test_the_base_values_are_the_symbolic_base_function():

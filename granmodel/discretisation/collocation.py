@@ -136,6 +136,17 @@ class NumericFunction:
         return result
 
 
+def sparse_dm(matrix) -> ca.DM:
+    """A scipy sparse matrix as a CasADi DM of the same pattern (column-compressed, as CasADi stores it): an
+    interpolation matrix (:meth:`CollocationProblem.interpolation_matrices`) as a constant of an MX graph."""
+    import scipy.sparse as sp
+
+    csc = sp.csc_matrix(matrix)
+    csc.sort_indices()
+    pattern = ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
+    return ca.DM(pattern, csc.data.tolist())
+
+
 @dataclass(frozen=True)
 class IntervalRows:
     """One mesh interval's rows (:func:`interval_function`): (r, the Jacobian's nonzeros) and r alone, as
@@ -298,13 +309,22 @@ class _Assembly:
         return (ca.Function("intervals", [Xs, ps], [ca.vertcat(*[r for r, _ in rows]), ca.vertcat(*[j for _, j in rows])]),
                 alone)
 
+    @staticmethod
+    def _ends_code(function: ca.Function, current: str) -> ca.Function:
+        """The ends' rows as they run: the MX build (a model's ``vectorised_ends``) as native code where the
+        mode allows and its generated C is small (:func:`native.eligible`; the isotropic ends' residual
+        18 -> 12 us, the anisotropic ones' 34 -> 16 us), the scalar SX build in the VM (compiled, 23 000–38 000
+        instructions take gcc 10 s or more for a few microseconds)."""
+        return native.compiled(function, current) if function.is_a("MXFunction") else function
+
     def functions(self, model, mesh, in_row_order, current: str) -> tuple:
         """(R alone, (R, the Jacobian's nonzeros in CSC order)) as NumericFunctions of (X, p), and whether the
         intervals' rows in them are native code mapped over the intervals (``current`` not 'never' and the
         interval compiled) or the inlined SX graph."""
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
         z_ends = X[self.end_columns.tolist()]
-        r_ends, j_ends = self.ends.function(z_ends, p)
+        ends_both, ends_alone = (self._ends_code(f, current) for f in (self.ends.function, self.ends.residual))
+        r_ends, j_ends = ends_both(z_ends, p)
         both = native.compiled(self.interval.function, current)
         alone = native.compiled(self.interval.residual, current)
         in_vm = both is self.interval.function or alone is self.interval.residual
@@ -321,7 +341,7 @@ class _Assembly:
             r_alone = ca.vec(alone.map(N, shared, [False])(Z, starts, lengths, p))
         R = in_row_order(r_ends, r_intervals)
         values = ca.vertcat(j_ends, j_intervals)[self.order.tolist()]
-        R_alone = in_row_order(self.ends.residual(z_ends, p), r_alone)  # without the Jacobian's work
+        R_alone = in_row_order(ends_alone(z_ends, p), r_alone)  # without the Jacobian's work
         return (NumericFunction(ca.Function("residual_values", [X, p], [R_alone])),
                 NumericFunction(ca.Function("jacobian_values", [X, p], [R, values])), not in_vm)
 

@@ -48,6 +48,7 @@ import casadi as ca
 MODES = ("auto", "always", "never")
 FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 MAX_INSTRUCTIONS = 60_000  # larger SX functions stay in the VM: gcc's time grows faster than their size
+MAX_MX_SOURCE_BYTES = 200_000  # MX functions whose generated C is larger stay in the VM (module docstring)
 COMPILE_TIMEOUT_S = 900
 
 
@@ -133,15 +134,22 @@ def key(function: ca.Function) -> str:
 
 
 def _build(function: ca.Function, cc: list, library: Path) -> None:
-    """Generate C for ``function`` and compile it into ``library`` (atomically: temporary name, then move)."""
+    """Generate C for ``function`` and compile it into ``library`` (atomically: temporary name, then move).
+    An MX function whose C exceeds :data:`MAX_MX_SOURCE_BYTES` is not compiled: :class:`_TooLarge`, and a marker
+    ``<key>.too-large`` beside the libraries, so that no process generates its code again."""
     library.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=library.parent, prefix=".build-") as work:
         name = f"{function.name()}_{library.stem}"
         generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         generator.add(function)
         generator.generate(work + os.sep)
+        source = Path(work) / f"{name}.c"
+        size = source.stat().st_size
+        if function.is_a("MXFunction") and size > MAX_MX_SOURCE_BYTES:
+            _too_large(library).touch()
+            raise _TooLarge(f"{size} bytes of C > {MAX_MX_SOURCE_BYTES}")
         target = Path(work) / f"{name}.so"
-        run = subprocess.run([*cc, *FLAGS, str(Path(work) / f"{name}.c"), "-o", str(target), "-lm"],
+        run = subprocess.run([*cc, *FLAGS, str(source), "-o", str(target), "-lm"],
                              capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
         if run.returncode != 0:
             raise NativeCodeError(f"{' '.join(cc)} failed on {function.name()} (exit {run.returncode}): "
@@ -149,11 +157,17 @@ def _build(function: ca.Function, cc: list, library: Path) -> None:
         os.replace(target, library)
 
 
+def _too_large(library: Path) -> Path:
+    return library.with_suffix(".too-large")
+
+
 def eligible(function: ca.Function) -> bool:
-    """Whether ``function`` is compiled at all: an SX function of at most :data:`MAX_INSTRUCTIONS`
-    instructions.  MX functions (the walls' quadrature as vector operations) are not: their generated code
-    unrolls every node of the rule, and one such function kept gcc busy for minutes with 4 GB."""
-    return function.is_a("SXFunction") and function.n_instructions() <= MAX_INSTRUCTIONS
+    """Whether ``function`` may be compiled at all: an SX function of at most :data:`MAX_INSTRUCTIONS`
+    instructions, or an MX function (whose generated C is then checked against :data:`MAX_MX_SOURCE_BYTES`
+    before it is compiled, :func:`_build`)."""
+    if function.is_a("SXFunction"):
+        return function.n_instructions() <= MAX_INSTRUCTIONS
+    return function.is_a("MXFunction")
 
 
 def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
@@ -183,6 +197,9 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
         except (OSError, RuntimeError, subprocess.SubprocessError) as err:
             message = f"native code for {function.name()}: {err}"
             _loaded[k] = message
+            if isinstance(err, _TooLarge):  # by design in the VM, in every mode
+                _loaded[k] = function
+                return function
             if current == "always":
                 raise NativeCodeError(message) from err
             if not isinstance(err, _NoCompiler):  # no compiler at all is the documented VM case, not a fault
@@ -193,8 +210,27 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
         return loaded
 
 
+class PerMode:
+    """A value built once per mode by ``build(mode)`` — e.g. an MX function calling :func:`compiled` functions,
+    which differ between the modes — and returned for the current mode by calling this."""
+
+    def __init__(self, build):
+        self._build, self._built = build, {}
+
+    def __call__(self):
+        current = mode()
+        found = self._built.get(current)
+        if found is None:
+            found = self._built[current] = self._build(current)
+        return found
+
+
 class _NoCompiler(NativeCodeError):
     """No C compiler found (and no library in the cache)."""
+
+
+class _TooLarge(NativeCodeError):
+    """An MX function whose generated C is too large to compile quickly: it runs in the VM, in every mode."""
 
 
 def _load(function: ca.Function, library: Path) -> ca.Function:
@@ -206,6 +242,8 @@ def _load(function: ca.Function, library: Path) -> ca.Function:
             return ca.external(function.name(), str(library))
         except RuntimeError:
             pass  # damaged: compiled again below
+    if _too_large(library).exists():
+        raise _TooLarge("its generated C was too large (marker in the cache)")
     cc = compiler()
     if cc is None:
         raise _NoCompiler("no C compiler found ($CC, cc, gcc)")

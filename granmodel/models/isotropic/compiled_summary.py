@@ -33,10 +33,9 @@ import math
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sp
 
 from granmodel.discretisation import native
-from granmodel.discretisation.collocation import NumericFunction
+from granmodel.discretisation.collocation import NumericFunction, sparse_dm
 from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, interval_rule, peak_scan
 from granmodel.models.outputs import slip_direction_deg
 from granmodel.models.symbolic import lagrange_basis
@@ -117,14 +116,6 @@ def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
     return ca.Function("iso_peak", [Y, A, a, b, lo, hi, m_t, e, z_a, h_top], [x, local(x)[FIELD["nu"]], z, last])
 
 
-def _sparse_dm(matrix: sp.spmatrix) -> ca.DM:
-    """A scipy sparse matrix as a CasADi DM of the same pattern (column-compressed, as CasADi stores it)."""
-    csc = sp.csc_matrix(matrix)
-    csc.sort_indices()
-    pattern = ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
-    return ca.DM(pattern, csc.data.tolist())
-
-
 class IsotropicCompiledSummary:
     """The summary of :class:`IsotropicOutputs` for any solution X on one compiled mesh (module docstring).
 
@@ -158,16 +149,8 @@ class IsotropicCompiledSummary:
         self._m_t, self._e = (model.parameters.slice(name).start for name in ("m_t", "e"))
         self._interval_states, self._interval_algebraic = compiled.interval_positions
         self._ln_w = model.states.slice("ln_w").start
-        self._passes = {}  # native-code mode -> the first pass (_first_pass), built on first use
-
-    def _first_pass(self) -> NumericFunction:
-        """(X, p) ↦ every point value the summary takes, in one call (:meth:`_build_first_pass`), built once per
-        native-code mode."""
-        current = native.mode()
-        found = self._passes.get(current)
-        if found is None:
-            found = self._passes[current] = self._build_first_pass(current)
-        return found
+        # (X, p) ↦ every point value the summary takes, in one call: built once per native-code mode
+        self._first_pass = native.PerMode(self._build_first_pass)
 
     def _build_first_pass(self, current: str) -> NumericFunction:
         """One MX function of (X, p) calling the point functions (native code where the mode allows, mapped
@@ -199,7 +182,7 @@ class IsotropicCompiledSummary:
                     "top": compiled.interpolation_matrices(np.array([1.0]))}
         if not self._whole_at_collocation:
             matrices["whole"] = compiled.interpolation_matrices(self._whole_x.ravel())
-        at = {name: tuple(ca.mtimes(_sparse_dm(m), X) for m in pair) for name, pair in matrices.items()}
+        at = {name: tuple(ca.mtimes(sparse_dm(m), X) for m in pair) for name, pair in matrices.items()}
         nodes = mapped("point", *at["node"], self._scan_x)  # (POINT_FIELDS, scan nodes)
         w_top = ca.exp(at["top"][0][self._ln_w])
         h_top = w_top * w_top

@@ -37,7 +37,8 @@ from scipy.optimize import brentq
 
 from granmodel.boundaries import exact as exact_rates
 from granmodel.boundaries import options as wall_options
-from granmodel.discretisation.collocation import NumericFunction
+from granmodel.discretisation import native
+from granmodel.discretisation.collocation import NumericFunction, sparse_dm
 from granmodel.discretisation.meshes import mass_mesh
 from granmodel.layout import NamedLayout
 from granmodel.memo import recall
@@ -60,7 +61,6 @@ LOGIT_NEWTON_STEPS = 3  # after logit_from_pressure's table or bisection
 LOGIT_TABLE = np.linspace(-60.0, 60.0, 1201)  # λ of logit_from_pressure's table of log p(λ, T = 1), steps of 0.1
 LOGIT_TOLERANCE = 1e-12  # |log p − log pressure| / max(1, |log pressure|) that the table's Newton steps must meet
 COMPILED_SUMMARIES_KEPT = 8  # compiled summaries kept, one per mesh, most recent first (compiled_summary)
-SIZES_KEPT = 32  # refined_logit_values' mapped functions kept, one per point count
 
 
 class IsotropicFreeSurface(Model):
@@ -296,15 +296,34 @@ class IsotropicFreeSurface(Model):
             self._functions["point"] = point_function(self)
         return self._functions["point"]
 
-    def refined_logit_values(self, n: int) -> NumericFunction:
-        """(y, a, x, m_t, e) ↦ λ refined on p(ν, T) = m_t(1 − x) at n points (the states y and λ a interpolated
-        there, point by point; m_t and e once): :func:`compiled_summary.point_function`'s four Newton steps,
-        as native code where available; built once per n."""
-        f = self._functions
-        if "lam" not in f:
-            f["lam"] = point_function(self, ("lam",))
-        return recall(f.setdefault("lam_by_size", OrderedDict()), n,
-                      lambda: NumericFunction(f["lam"], native=True, map_size=n, shared=(3, 4)), SIZES_KEPT)
+    def packing_function(self, fine, coarse) -> NumericFunction:
+        """(X, m_t, e) ↦ the unknowns of ``coarse`` from a solution X on ``fine`` (:meth:`IsotropicOutputs.pack_onto`),
+        in one call: ``fine``'s collocation polynomials at ``coarse``'s nodes and Legendre points (one sparse
+        product with X), λ there refined on p(ν, T) = m_t(1 − x) ((5.1)–(5.3)) by :func:`compiled_summary.point_function`'s
+        four Newton steps (native code where available, mapped over the points), put in ``coarse``'s order.
+        Built once per pair of meshes (the most recent few kept) and native-code mode."""
+        def build(current: str) -> NumericFunction:
+            ns, na = self.states.size, self.algebraics.size
+            if "lam" not in self._functions:
+                self._functions["lam"] = point_function(self, ("lam",))
+            xn, x = coarse.mesh, coarse.collocation_x().ravel()
+            Ly, La = fine.interpolation_matrices(np.concatenate([xn, x]))
+            X, m_t, e = ca.MX.sym("X", fine.n_unknowns), ca.MX.sym("m_t"), ca.MX.sym("e")
+            y, a = ca.mtimes(sparse_dm(Ly), X), ca.mtimes(sparse_dm(La), X)
+            states, guess = y[len(xn) * ns:], a[len(xn) * na:]
+            lam = native.compiled(self._functions["lam"], current).map(len(x), [False, False, False, True, True], [False])(
+                ca.reshape(states, ns, len(x)), ca.reshape(guess, na, len(x)), ca.DM(x).T, m_t, e)
+            pos = coarse.positions  # where each value goes in coarse's X
+            target = np.concatenate([pos["nodes"].ravel(), pos["states"].ravel(), pos["algebraic"].ravel()])
+            if coarse.n_end_algebraic or sorted(target.tolist()) != list(range(coarse.n_unknowns)):
+                raise ValueError("packing_function: the coarse mesh has unknowns other than nodes and collocation values")
+            values = ca.vertcat(y[:len(xn) * ns], states, ca.vec(lam))
+            return NumericFunction(ca.Function("pack", [X, m_t, e], [values[np.argsort(target).tolist()]]))
+
+        table = self._functions.setdefault("packings", OrderedDict())
+        entry = recall(table, (id(fine), id(coarse)), lambda: (fine, coarse, native.PerMode(build)), COMPILED_SUMMARIES_KEPT,
+                       valid=lambda found: found[0] is fine and found[1] is coarse)
+        return entry[2]()
 
     def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
         """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);

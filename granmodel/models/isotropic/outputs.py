@@ -244,23 +244,14 @@ class IsotropicOutputs(Outputs):
 
     def pack_onto(self, compiled) -> np.ndarray:
         """This solution's collocation polynomials evaluated at the other mesh's nodes and Legendre points,
-        with λ there refined on the pressure equation (5.1)–(5.3) (:meth:`state`): the interpolated λ is a
-        degree-(d−1) polynomial whose error near the free surface left a start residual of 5e-2 on the
-        half mesh, the refined one 2e-5 (the error estimate's Newton then needs 1–2 chord steps, not 4–5)."""
+        with λ there refined on the pressure equation (5.1)–(5.3) (as :meth:`state` does; one compiled call,
+        :meth:`IsotropicFreeSurface.packing_function`): the interpolated λ is a degree-(d−1) polynomial whose
+        error near the free surface left a start residual of 5e-2 on the half mesh, the refined one 2e-5 (the
+        error estimate's Newton then needs 1–2 chord steps, not 4–5)."""
         if compiled.n_end_algebraic:
             fine = self._interp
             return self.model.pack_profile(compiled, lambda x: self.model.from_states(fine(x)[0]), self.m_t, self.e)
-        xn, xc = compiled.mesh, compiled.collocation_x()
-        x = xc.ravel()
-        ns = self.model.states.size
-        Ly, La = self.compiled.matrices_at(np.concatenate([xn, x]))  # this mesh's polynomials there, kept per mesh
-        X = np.asarray(self.X, float).ravel()
-        y, a = Ly @ X, La @ X
-        nodes, states = y[:len(xn) * ns].reshape(len(xn), ns), y[len(xn) * ns:]
-        # λ refined as state(x) does, in one compiled call (the model's point function)
-        lam = self.model.refined_logit_values(len(x))(states, a[len(xn) * self.model.algebraics.size:], x,
-                                                      self.m_t, self.e)[0]
-        return compiled.pack(nodes, states.reshape(xc.shape + (ns,)), lam.reshape(xc.shape + (-1,)))
+        return self.model.packing_function(self.compiled, compiled)(self.X, self.m_t, self.e)[0]
 
     def identities(self, profiles: dict) -> dict:
         """Relative residuals of the conservation identities (should sit at solver/quadrature accuracy)."""
