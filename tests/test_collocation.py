@@ -129,23 +129,23 @@ def test_a_mesh_that_is_not_increasing_is_refused():
         CollocationProblem(sim.model, 3, 5, [0.0, 0.5, 0.4, 1.0])
 
 
-def test_the_chord_factors_use_the_ordering_of_least_fill(solved):
-    """NewtonSolver.factor tries every ordering once per discretisation, keeps the one with the fewest L + U
-    nonzeros, and its factors solve the Jacobian's systems."""
-    import scipy.sparse.linalg as spla
-
+def test_the_chord_factors_are_the_band_lu_of_the_collocation_jacobian(solved):
+    """NewtonSolver.factor picks LAPACK's band LU for a collocation Jacobian (a narrow band in the order of the
+    unknowns), linearise gives the same factors from the nonzeros alone, and they solve the Jacobian's systems."""
     from granmodel import NewtonSolver
-    from granmodel.solvers.newton import ORDERINGS
+    from granmodel.solvers.linear import BandedLU, band_of
 
-    sim, X, _, p = solved
-    _, J = sim.compiled.residual_and_jacobian(X, p)
-    fills = {name: (lambda lu: lu.L.nnz + lu.U.nnz)(spla.splu(J, permc_spec=name)) for name in ORDERINGS}
+    sim, X, Y, p = solved
+    r, J = sim.compiled.residual_and_jacobian(Y, p)
+    band = band_of(J)
+    assert band.narrow and band.kl < J.shape[0] // 4 and band.ku < J.shape[0] // 4
     solver = NewtonSolver(1e-10, 20)
     lu = solver.factor(sim.compiled, J)
-    assert lu.L.nnz + lu.U.nnz == min(fills.values())
-    again = solver.factor(sim.compiled, J)  # the kept ordering: the same factors
-    assert again.L.nnz + again.U.nnz == min(fills.values())
+    assert isinstance(lu, BandedLU)
+    r2, again = solver.linearise(sim.compiled, Y, p)
+    np.testing.assert_array_equal(r2, r)
     b = np.linspace(1.0, 2.0, J.shape[0])
+    np.testing.assert_array_equal(again.solve(b), lu.solve(b))
     assert np.max(np.abs(J @ lu.solve(b) - b)) <= 1e-9 * np.max(np.abs(b)) * max(1.0, abs(J).max())
 
 

@@ -395,6 +395,8 @@ class CollocationProblem:
             raise RuntimeError("overlapping Jacobian blocks")  # every row belongs to one block
         colind = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
         self._n_base = n_base
+        for index in (row, colind):
+            index.flags.writeable = False
         self._csc_structure = (row, colind, (n, n))
         self.jacobian_nnz = len(row)
         self._assembly = _Assembly(interval, ends, interval_columns, end_columns, order, n)
@@ -461,11 +463,20 @@ class CollocationProblem:
         """R(X; p) as a numpy vector (:attr:`residual`, evaluated without DM conversions)."""
         return self._numeric_functions(native.mode())[0](X, p)[0]
 
+    def residual_and_jacobian_values(self, X, p) -> tuple:
+        """R and the Jacobian's nonzeros in the CSC order of :attr:`jacobian_structure` (numpy vectors)."""
+        return tuple(self._numeric_functions(native.mode())[1](X, p))
+
+    @property
+    def jacobian_structure(self) -> tuple:
+        """(row indices, column pointers, shape) of the Jacobian's CSC pattern (read-only arrays)."""
+        return self._csc_structure
+
     def residual_and_jacobian(self, X, p):
         """R (numpy) and the Jacobian as scipy CSC (CasADi's column-compressed pattern, no conversion)."""
         import scipy.sparse as sp
 
-        r, values = self._numeric_functions(native.mode())[1](X, p)
+        r, values = self.residual_and_jacobian_values(X, p)
         row, colind, shape = self._csc_structure
         return r, sp.csc_matrix((values, row, colind), shape=shape)
 

@@ -2,10 +2,10 @@
 
 ``solve_newton`` first tries a fast full-step method for warm starts — CasADi's compiled
 'fast_newton' (sparse QR), or, for problems whose ``fast_method`` is "chord", a chord
-Newton that factors the block-banded Jacobian once with SuperLU and reuses the factors while the
-residual contracts (the column ordering of least fill, natural or COLAMD, chosen per discretisation at its
-first factorisation: :meth:`NewtonSolver.factor`) — and if that does
-not converge, it falls back to a damped
+Newton that factors the banded Jacobian once and reuses the factors while the residual contracts (LAPACK's
+band LU, or SuperLU in the column ordering of least fill for a pattern that is not a narrow band, chosen per
+discretisation at its first factorisation: :meth:`NewtonSolver.factor`, :mod:`granmodel.solvers.linear`) —
+and if that does not converge, it falls back to a damped
 Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
 residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
 
@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse.linalg as spla
+
+from granmodel.solvers.linear import Band, BandedLU, band_of
 
 CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
 ORDERINGS = ("NATURAL", "COLAMD")  # SuperLU column orderings tried at a discretisation's first factorisation
@@ -71,32 +73,51 @@ class NewtonSolver:
     def __init__(self, tolerance: float, max_iterations: int):
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self._factors = weakref.WeakKeyDictionary()  # discretisation -> SuperLU factors of its last chord solve
-        self._orderings = weakref.WeakKeyDictionary()  # discretisation -> its column ordering of least fill
+        self._methods = weakref.WeakKeyDictionary()  # discretisation -> its band (Band) or SuperLU ordering
 
     def factor(self, problem, J):
-        """SuperLU factors of ``J``, a Jacobian of ``problem``, in the column ordering of least fill (L + U
-        nonzeros) for that discretisation: each of :data:`ORDERINGS` at its first factorisation, the lesser
-        kept.  The block-banded natural order wins for the anisotropic system (171 k vs 214 k nonzeros at
-        32 intervals), COLAMD for the isotropic one (6 183 vs 7 523 at 32: a solve 0.033 vs 0.055 ms)."""
-        ordering = self._orderings.get(problem)
-        if ordering is not None:
-            return spla.splu(J, permc_spec=ordering)
+        """LU factors of ``J``, a Jacobian of ``problem``, by the method chosen at that discretisation's first
+        factorisation (:mod:`granmodel.solvers.linear`): LAPACK's band LU where the pattern is a narrow band
+        (the collocation Jacobians: isotropic 32×5, factor / solve 99 / 26 µs against SuperLU's 273 / 31),
+        else SuperLU in the column ordering of least fill (L + U nonzeros) of :data:`ORDERINGS`."""
+        method = self._methods.get(problem)
+        if method is None or (isinstance(method, Band) and not method.fits(J)):
+            band = band_of(J)
+            method = band if band.narrow else self._least_fill_ordering(J)
+            self._methods[problem] = method
+        if isinstance(method, Band):
+            return BandedLU(J.data, method)
+        return spla.splu(J, permc_spec=method)
+
+    def linearise(self, problem, x, p) -> tuple:
+        """(R, LU factors of the Jacobian) at (x, p): the Jacobian's nonzeros factored by :meth:`factor`'s
+        method, without a scipy matrix where it is the band LU (building one costs more than the factors'
+        solve)."""
+        method = self._methods.get(problem)
+        if isinstance(method, Band):
+            r, values = problem.residual_and_jacobian_values(x, p)
+            return r, BandedLU(values, method)
+        r, J = problem.residual_and_jacobian(x, p)
+        return r, self.factor(problem, J)
+
+    @staticmethod
+    def _least_fill_ordering(J) -> str:
+        """The SuperLU column ordering of :data:`ORDERINGS` with the fewest L + U nonzeros for ``J``."""
         trials = {}
         for name in ORDERINGS:
             try:
-                trials[name] = spla.splu(J, permc_spec=name)
+                lu = spla.splu(J, permc_spec=name)
             except RuntimeError:  # singular in this ordering
                 continue
+            trials[name] = lu.L.nnz + lu.U.nnz
         if not trials:
             raise RuntimeError("the Jacobian is singular in every column ordering")
-        best = min(trials, key=lambda name: trials[name].L.nnz + trials[name].U.nnz)
-        self._orderings[problem] = best
-        return trials[best]
+        return min(trials, key=trials.get)
 
     def prime(self, problem, x, p) -> None:
         """Factor the Jacobian of ``problem`` at (x, p) and keep it for the next chord solve on it
         (what a sweep's previous point leaves behind)."""
-        self._factors[problem] = self.factor(problem, problem.residual_and_jacobian(x, p)[1])
+        self._factors[problem] = self.linearise(problem, x, np.asarray(p, float).ravel())[1]
 
     def forget(self) -> None:
         """Drop every stored factorisation."""
@@ -108,7 +129,7 @@ class NewtonSolver:
         p = np.asarray(p, float).ravel()  # converted once, not at every residual evaluation
         if fast and problem.fast_method == "chord":
             res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem),
-                                   factor=lambda J: self.factor(problem, J))
+                                   linearise=lambda x, q: self.linearise(problem, x, q))
             if lu is not None:
                 self._factors[problem] = lu
             if res.converged:
@@ -123,7 +144,7 @@ class NewtonSolver:
                 return self._evaluated_on(NewtonResult(x, True, int(stats.get("iter_count", -1)), res,
                                                        "casadi-fast-newton", r=r), problem, p)
         return self._evaluated_on(damped_newton(problem, x0, p, self.tolerance, its,
-                                                factor=lambda J: self.factor(problem, J)), problem, p)
+                                                linearise=lambda x, q: self.linearise(problem, x, q)), problem, p)
 
     @staticmethod
     def _evaluated_on(result: NewtonResult, problem, p) -> NewtonResult:
@@ -132,9 +153,18 @@ class NewtonSolver:
         return result
 
 
-def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, factor=None):
+def superlu_linearise(problem, permc_spec: str = "NATURAL"):
+    """(x, p) ↦ (R, SuperLU factors of the Jacobian in the column ordering ``permc_spec``): the default
+    linearisation of :func:`chord_newton` (natural order) and :func:`damped_newton` (COLAMD)."""
+    def linearise(x, p):
+        r, J = problem.residual_and_jacobian(x, p)
+        return r, spla.splu(J, permc_spec=permc_spec)
+    return linearise
+
+
+def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, linearise=None):
     """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``.
-    ``factor``: J ↦ its LU factors (default SuperLU in the natural order).
+    ``linearise``: (x, p) ↦ (R, LU factors of the Jacobian) (default :func:`superlu_linearise`).
 
     The first steps reuse ``lu`` if given (in a sweep: the factors of the neighbouring point's
     Jacobian).  Any factors are safe: a step is taken only if it lowers ‖R‖∞, stale factors are
@@ -151,9 +181,8 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         if not np.isfinite(res):
             break
         if lu is None:
-            J = problem.residual_and_jacobian(x, p)[1]
             try:
-                lu = spla.splu(J, permc_spec="NATURAL") if factor is None else factor(J)
+                lu = (superlu_linearise(problem) if linearise is None else linearise)(x, p)[1]
             except RuntimeError:
                 break
             last = lu
@@ -173,9 +202,10 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
     return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence", r=r), last
 
 
-def damped_newton(problem, x0, p, tolerance, max_iterations, factor=None) -> NewtonResult:
-    """Newton with backtracking line search on the max-norm of the residual.  ``factor``: J ↦ its LU factors
-    (default: scipy's ``spsolve``, SuperLU in COLAMD order, for each step)."""
+def damped_newton(problem, x0, p, tolerance, max_iterations, linearise=None) -> NewtonResult:
+    """Newton with backtracking line search on the max-norm of the residual.  ``linearise``: (x, p) ↦ (R, LU
+    factors of the Jacobian) (default :func:`superlu_linearise` in COLAMD order)."""
+    linearise = superlu_linearise(problem, "COLAMD") if linearise is None else linearise
     x = np.asarray(x0, float).copy()
     r = _residual(problem, x, p)
     res = _norm(r)
@@ -185,11 +215,11 @@ def damped_newton(problem, x0, p, tolerance, max_iterations, factor=None) -> New
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
             return NewtonResult(x, True, it - 1, res, "damped-newton", history=history, r=r)
-        r_now, J = problem.residual_and_jacobian(x, p)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("error", spla.MatrixRankWarning)  # exactly singular: a failed step
-                step = spla.spsolve(J, -r_now) if factor is None else factor(J).solve(-r_now)
+                r_now, lu = linearise(x, p)
+                step = lu.solve(-r_now)
         except (RuntimeError, spla.MatrixRankWarning) as exc:  # singular factorisation
             return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history, r=r)
         if not np.all(np.isfinite(step)):
