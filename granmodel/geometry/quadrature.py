@@ -97,6 +97,10 @@ class CollisionRule:
             out = out[..., None] * self.directions.reshape((-1,) + (1,) * (out.ndim - 1) + (3,))
         return out.sum(axis=0)
 
+    def moment_matrix(self) -> np.ndarray:
+        """Σ_q W_q k_q k_qᵀ (3×3, read-only; computed once per rule)."""
+        return self._memo("moment_matrix", lambda: (self.directions.T * self.weights) @ self.directions)
+
     def tangential_rank(self, tol: float = 1e-12) -> tuple[int, np.ndarray]:
         """Rank and projector of span{(k_t, k_τ)}: directions in which the wall can push (computed once per
         rule and ``tol``; the projector is read-only)."""
