@@ -124,6 +124,39 @@ def test_the_cache_holds_one_library_per_function_and_a_second_process_loads_it(
 
 
 @needs_compiler
+def test_mx_functions_are_compiled_when_their_c_is_small_and_stay_in_the_vm_otherwise(tmp_path, monkeypatch):
+    """An MX function (vector operations, as the ends' rows are built) compiles and gives the VM's values; one
+    whose generated C exceeds MAX_MX_SOURCE_BYTES runs in the VM in every mode, without a warning, and leaves a
+    marker that a second process reads instead of generating and compiling (its $CC would fail in 'always')."""
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    x, c = ca.MX.sym("x", 40), ca.MX.sym("c")
+    small = ca.Function("vector_small", [x, c], [ca.sum1(ca.exp(x) * c), ca.sqrt(x + c)])
+    compiled = native.compiled(small, "always")
+    assert compiled is not small
+    values = np.linspace(0.0, 2.0, 40)
+    for got, expected in zip(NumericFunction(compiled)(values, 1.5), NumericFunction(small)(values, 1.5)):
+        assert _relative(got, expected) <= 1e-15
+    script = textwrap.dedent("""
+        import casadi as ca
+        from granmodel.discretisation import native
+        x, c = ca.MX.sym("x", 40), ca.MX.sym("c")
+        large = ca.Function("vector_large", [x, c], [ca.sum1(ca.exp(x) * c) + 0.5])
+        in_vm = native.compiled(large, "always") is large
+        print(in_vm)
+    """)
+    monkeypatch.setattr(native, "MAX_MX_SOURCE_BYTES", 100)  # every MX function's C is larger
+    namespace = {}
+    exec(compile(script, "<large>", "exec"), namespace)  # this process: generated, found too large, marked
+    assert namespace["in_vm"]
+    markers = list((tmp_path / "native").glob("*.too-large"))
+    assert len(markers) == 1 and len(list((tmp_path / "native").glob("*.so"))) == 1
+    second = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                            env={**os.environ, "GRANMODEL_CACHE_DIR": str(tmp_path), "CC": "false"})
+    assert second.returncode == 0 and second.stdout.strip() == "True", second.stderr
+    assert list((tmp_path / "native").glob("*.too-large")) == markers
+
+
+@needs_compiler
 def test_cc_with_arguments(tmp_path, monkeypatch):
     """$CC is split as a shell would ('ccache gcc', 'gcc -m64')."""
     monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
