@@ -357,7 +357,7 @@ class CollocationProblem:
             raise ValueError("mesh must be increasing with n_intervals + 1 nodes")
         self.n_states, self.n_algebraic = model.states.size, model.algebraics.size
         self.n_end_algebraic = nb = model.end_algebraics.size
-        self.fast_method = model.fast_method
+        self.fast_method, self.chord_refresh_steps = model.fast_method, model.chord_refresh_steps
         self.tau, C, D = legendre_tableau(degree)
         ns, na, N = self.n_states, self.n_algebraic, n_intervals
         interval, scalar_ends, ends = _rows(model, self.tau, C, D, float(self.mesh[0]), float(self.mesh[-1]))

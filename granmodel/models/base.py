@@ -137,7 +137,11 @@ class Model(ABC):
     end_algebraics: ClassVar[NamedLayout] = NamedLayout([])
     summary_outputs: ClassVar[tuple] = ()
     profile_outputs: ClassVar[tuple] = ()
-    fast_method: ClassVar[str] = "casadi"  # warm-start Newton: CasADi 'fast_newton' or SuperLU 'chord'
+    fast_method: ClassVar[str] = "casadi"  # warm-start Newton: CasADi 'fast_newton' or the LU 'chord'
+    # chord Newton: factor at the start instead of reusing the given factors when those would need more than
+    # this many steps (from the start's residual and their last contraction); None: always reuse first.  Worth
+    # it where a Jacobian and its factors cost a few steps (solvers.newton.chord_newton, docs/solver.md)
+    chord_refresh_steps: ClassVar[float | None] = None
     # the ends' rows (boundary_residual) built as an MX graph, in which the wall's quadrature sums over its nodes
     # are whole-vector operations, instead of a scalar SX graph; the MX build is compiled where its C is small
     # (collocation._Assembly._ends_code).  Residual alone / residual and Jacobian, 384 nodes: isotropic SX VM 76 /

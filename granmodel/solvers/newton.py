@@ -47,6 +47,7 @@ class NewtonResult:
     problem: object = None
     p: np.ndarray | None = None
     r_at: np.ndarray | None = None  # a copy of the x that r was evaluated at
+    contraction: float | None = None  # chord Newton: the largest ‖R‖∞ ratio of a step on factors it was given
 
     def residual_at(self, problem, p) -> np.ndarray | None:
         """R at x if it was evaluated at this x (a caller may replace x afterwards), on ``problem`` and with
@@ -74,6 +75,7 @@ class NewtonSolver:
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self._factors = weakref.WeakKeyDictionary()  # discretisation -> SuperLU factors of its last chord solve
         self._methods = weakref.WeakKeyDictionary()  # discretisation -> its band (Band) or SuperLU ordering
+        self._contractions = weakref.WeakKeyDictionary()  # discretisation -> ‖R‖ ratio its kept factors gave
 
     def factor(self, problem, J):
         """LU factors of ``J``, a Jacobian of ``problem``, by the method chosen at that discretisation's first
@@ -118,20 +120,36 @@ class NewtonSolver:
         """Factor the Jacobian of ``problem`` at (x, p) and keep it for the next chord solve on it
         (what a sweep's previous point leaves behind)."""
         self._factors[problem] = self.linearise(problem, x, np.asarray(p, float).ravel())[1]
+        self._contractions.pop(problem, None)
+
+    def contraction(self, problem) -> float | None:
+        """The largest ‖R‖∞ ratio of a chord step on the factors kept for ``problem``, as measured on their last
+        solve (what the next solve expects of them), or None if not measured since they were made."""
+        return self._contractions.get(problem)
 
     def forget(self) -> None:
         """Drop every stored factorisation."""
         self._factors.clear()
+        self._contractions.clear()
 
     def solve(self, problem, x0: np.ndarray, p, fast: bool = True, max_iterations: int | None = None) -> NewtonResult:
         """Solve the collocation system from ``x0`` (fast full-step Newton, then damped Newton)."""
         its = self.max_iterations if max_iterations is None else max_iterations
         p = np.asarray(p, float).ravel()  # converted once, not at every residual evaluation
         if fast and problem.fast_method == "chord":
-            res, lu = chord_newton(problem, x0, p, self.tolerance, its, self._factors.get(problem),
-                                   linearise=lambda x, q: self.linearise(problem, x, q))
+            given = self._factors.get(problem)
+            res, lu = chord_newton(problem, x0, p, self.tolerance, its, given,
+                                   linearise=lambda x, q: self.linearise(problem, x, q),
+                                   expected_contraction=self.contraction(problem),
+                                   refresh_steps=problem.chord_refresh_steps)
             if lu is not None:
                 self._factors[problem] = lu
+            # what the factors the next solve is given did: measured on this solve's given factors, unknown
+            # for factors made in it (the next solve measures them)
+            if lu is given and res.contraction is not None:
+                self._contractions[problem] = res.contraction
+            else:
+                self._contractions.pop(problem, None)
             if res.converged:
                 return self._evaluated_on(res, problem, p)
         elif fast:
@@ -162,22 +180,32 @@ def superlu_linearise(problem, permc_spec: str = "NATURAL"):
     return linearise
 
 
-def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, linearise=None):
+def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction: float = 0.25, linearise=None,
+                 expected_contraction: float | None = None, refresh_steps: float | None = None):
     """Full steps with a Jacobian refactored only when ‖R‖∞ contracts by less than ``contraction``.
     ``linearise``: (x, p) ↦ (R, LU factors of the Jacobian) (default :func:`superlu_linearise`).
 
     The first steps reuse ``lu`` if given (in a sweep: the factors of the neighbouring point's
-    Jacobian).  Any factors are safe: a step is taken only if it lowers ‖R‖∞, stale factors are
-    replaced as soon as one does not, and convergence is judged on the residual alone.
-    Returns (result, the last factors, or None).
+    Jacobian) — unless, with ``expected_contraction`` ρ (what such factors did last time) and ``refresh_steps``,
+    the steps they would need from the start's ‖R‖∞, log(‖R‖/tol)/log(1/ρ), exceed ``refresh_steps``: then the
+    Jacobian is factored at the start instead (:data:`CHORD_REFRESH_STEPS`).  Any factors are safe: a step is
+    taken only if it lowers ‖R‖∞, stale factors are replaced as soon as one does not, and convergence is judged
+    on the residual alone.  Returns (result, the last factors, or None); the result's ``contraction`` is the
+    largest ratio of a step on the given factors (None if none was taken on them).
     """
     x = np.asarray(x0, float).copy()
     r = _residual(problem, x, p)
     res, fresh, factorisations, last = _norm(r), False, 0, lu
+    if lu is not None and expected_contraction is not None and refresh_steps is not None \
+            and tolerance < res < np.inf and 0.0 < expected_contraction < 1.0 \
+            and np.log(res / tolerance) / -np.log(expected_contraction) > refresh_steps:
+        lu = None
+    given, seen = lu, None
     max_iterations = min(max_iterations, CHORD_MAX_ITERATIONS)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
-            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)", r=r), last
+            return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)", r=r,
+                                contraction=seen), last
         if not np.isfinite(res):
             break
         if lu is None:
@@ -190,6 +218,8 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         trial = x + lu.solve(-r)
         r_trial = _residual(problem, trial, p)
         res_trial = _norm(r_trial)
+        if lu is given and np.isfinite(res_trial):
+            seen = max(seen or 0.0, res_trial / res)
         if not res_trial < res:
             if fresh:
                 break  # even a Newton step at this point does not descend: leave it to damped Newton
@@ -199,7 +229,8 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         if res_trial > contraction * res:
             lu = None
         x, r, res = trial, r_trial, res_trial
-    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence", r=r), last
+    return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence", r=r,
+                        contraction=seen), last
 
 
 def damped_newton(problem, x0, p, tolerance, max_iterations, linearise=None) -> NewtonResult:

@@ -75,7 +75,7 @@ class AnisotropicFreeSurface(Model):
     summary_outputs = SUMMARY
     profile_outputs = PROFILES
     from granmodel.models.anisotropic.symbolic import symbolic_summary  # noqa: E402  (exact sensitivities)
-    fast_method = "chord"  # SuperLU on the banded Jacobian beats CasADi's sparse QR here
+    fast_method = "chord"  # the band LU of the banded Jacobian beats CasADi's sparse QR here
     vectorised_ends = True  # the residual's ends 105 -> 16 us (Model.vectorised_ends); Jacobians are few
 
     def __init__(self, closure, boundary_cls, n_nodes: int, structure: tuple = ()):

@@ -73,7 +73,8 @@ class IsotropicFreeSurface(Model):
     algebraics = NamedLayout([("logit_nu", 1)])  # λ = logit(ν/ν_m)
     summary_outputs = SUMMARY
     profile_outputs = COMMON_PROFILES
-    fast_method = "chord"  # warm starts: SuperLU chord Newton from the neighbour's factors, 2x CasADi's sparse QR here
+    fast_method = "chord"  # warm starts: chord Newton from the neighbour's factors, 2x CasADi's sparse QR here
+    chord_refresh_steps = 4.5  # a Jacobian and its band LU cost ~2.5 chord steps; fresh, 2 steps follow (docs/solver.md)
     vectorised_ends = True  # the base's rows are the wall's quadrature sums (Model.vectorised_ends)
     from granmodel.models.isotropic.symbolic import symbolic_summary  # noqa: E402  (exact sensitivities)
 
