@@ -155,7 +155,7 @@ class Simulation:
     @staticmethod
     def _fits(unknowns, mesh, compiled) -> bool:
         """Whether ``unknowns`` on ``mesh`` are a vector of ``compiled``'s discretisation."""
-        return len(unknowns) == compiled.n_unknowns and np.array_equal(mesh, compiled.mesh)
+        return len(unknowns) == compiled.n_unknowns and (mesh is compiled.mesh or np.array_equal(mesh, compiled.mesh))
 
     def _same_build(self, d: Discrete | None) -> bool:
         """Whether ``d`` is of this model with this build structure."""
@@ -266,7 +266,7 @@ class Simulation:
         report.wall_time_s = time.perf_counter() - t0
         if not report.converged:
             flags.append(f"not converged: {result.message}")
-        discrete = Discrete(self.model_cls.name, self.compiled.mesh.copy(), X, dict(self.model.structure), half)
+        discrete = Discrete(self.model_cls.name, self.compiled.mesh, X, dict(self.model.structure), half)  # read-only mesh
         return Solution(self.problem, self.model_cls.name, summary, report, flags, outputs=out, discrete=discrete,
                         outputs_declared=self._declared())
 
@@ -303,7 +303,7 @@ class Simulation:
         if not res.converged:
             return float("inf"), None
         other = self._summary(model, coarse, res.x, self.p)
-        half = HalfMesh(coarse.mesh.copy(), res.x - packed)
+        half = HalfMesh(coarse.mesh, res.x - packed)  # the build's read-only mesh
         return float(self.model.discretisation_error(summary, other, self.setup)), half
 
     def _summary(self, model, compiled, X, p, out=None) -> dict:

@@ -352,9 +352,10 @@ class CollocationProblem:
     def __init__(self, model, n_intervals: int, degree: int, mesh):
         t0 = time.perf_counter()
         self.model, self.n_intervals, self.degree = model, n_intervals, degree
-        self.mesh = np.asarray(mesh, float)
-        if len(self.mesh) != n_intervals + 1 or np.any(np.diff(self.mesh) <= 0):
+        self.mesh = np.array(mesh, float)  # its own read-only copy: solutions on it share it (Discrete.mesh)
+        if self.mesh.ndim != 1 or len(self.mesh) != n_intervals + 1 or np.any(np.diff(self.mesh) <= 0):
             raise ValueError("mesh must be increasing with n_intervals + 1 nodes")
+        self.mesh.flags.writeable = False
         self.n_states, self.n_algebraic = model.states.size, model.algebraics.size
         self.n_end_algebraic = nb = model.end_algebraics.size
         self.fast_method, self.chord_refresh_steps = model.fast_method, model.chord_refresh_steps

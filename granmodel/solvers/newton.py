@@ -53,7 +53,8 @@ class NewtonResult:
         """R at x if it was evaluated at this x (a caller may replace x afterwards), on ``problem`` and with
         the parameters ``p``; else None."""
         if self.r is None or self.problem is not problem or self.p is None or self.r_at is None \
-                or self.x is None or not np.array_equal(self.r_at, self.x) or not np.array_equal(self.p, p):
+                or self.x is None or not np.array_equal(self.r_at, self.x) \
+                or not (self.p is p or np.array_equal(self.p, p)):
             return None
         return self.r
 
@@ -135,7 +136,8 @@ class NewtonSolver:
     def solve(self, problem, x0: np.ndarray, p, fast: bool = True, max_iterations: int | None = None) -> NewtonResult:
         """Solve the collocation system from ``x0`` (fast full-step Newton, then damped Newton)."""
         its = self.max_iterations if max_iterations is None else max_iterations
-        p = np.asarray(p, float).ravel()  # converted once, not at every residual evaluation
+        if not (type(p) is np.ndarray and p.ndim == 1 and p.dtype == float):
+            p = np.asarray(p, float).ravel()  # converted once, not at every residual evaluation
         if fast and problem.fast_method == "chord":
             given = self._factors.get(problem)
             res, lu = chord_newton(problem, x0, p, self.tolerance, its, given,
