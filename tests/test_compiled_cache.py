@@ -76,3 +76,27 @@ def test_another_degree_or_grading_on_a_shared_model_gives_a_fresh_caches_answer
     for key, value in fresh.summary.items():
         assert warm.summary[key] == value, key
     assert warm.solver.error_estimate == fresh.solver.error_estimate
+
+
+def test_a_used_isotropic_build_pickles_with_its_models_compiled_functions():
+    """After a solve the model of a build holds its compiled summaries and packings (built per native-code
+    mode); the build still pickles (CasADi's pickle context, as CollocationProblem supports) and the copy gives
+    the same residual, summary and packing."""
+    import pickle
+
+    import casadi as ca
+
+    sim = Simulation(_problem("isotropic"), cache=CompiledCache())
+    sol = sim.solve()
+    assert sol.converged and sol.solver.error_estimate > 0.0  # the summary and the half-mesh packing were used
+    X = sol.discrete.unknowns
+    _, coarse = sim.coarse()
+    with ca.global_pickle_context():
+        blob = pickle.dumps((sim.compiled, coarse))
+    with ca.global_unpickle_context():
+        compiled, coarse_copy = pickle.loads(blob)
+    np.testing.assert_array_equal(compiled.residual_values(X, sim.p), sim.compiled.residual_values(X, sim.p))
+    summary = compiled.model.compiled_summary(compiled)(X, sim.p, lambda: None)
+    assert summary == sim.model.compiled_summary(sim.compiled)(X, sim.p, lambda: None)
+    np.testing.assert_array_equal(compiled.model.packing_function(compiled, coarse_copy)(X, 5.0, 0.9)[0],
+                                  sim.model.packing_function(sim.compiled, coarse)(X, 5.0, 0.9)[0])

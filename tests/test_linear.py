@@ -80,3 +80,51 @@ def test_the_solver_picks_the_band_lu_for_a_narrow_band_and_superlu_with_least_f
     assert again.L.nnz + again.U.nnz == min(fills.values())
     b = np.linspace(1.0, 2.0, n)
     assert np.max(np.abs(A @ lu.solve(b) - b)) <= 1e-10 * np.max(np.abs(b))
+
+
+def test_any_sparse_format_is_factored_and_a_foreign_pattern_does_not_replace_the_problems():
+    """factor takes CSR or COO as well as CSC (converted, duplicates summed); a matrix whose pattern is not the
+    problem's own gets its own factors without changing the method kept for the problem."""
+    A = banded(60, 2, 1, 21)
+    b = np.linspace(-1.0, 1.0, 60)
+    dense = np.linalg.solve(A.toarray(), b)
+    solver = NewtonSolver(1e-10, 20)
+    for form in (A.tocsr(), A.tocoo(), A):
+        np.testing.assert_allclose(solver.factor(Key(), form).solve(b), dense, rtol=1e-10, atol=1e-12)
+
+    class Problem:
+        jacobian_structure = (A.indices, A.indptr, A.shape)
+
+    owner = Problem()
+    assert isinstance(solver.factor(owner, A), BandedLU)
+    other = banded(60, 3, 3, 22)  # another pattern under the same problem: factored, not kept
+    np.testing.assert_allclose(solver.factor(owner, other).solve(b), np.linalg.solve(other.toarray(), b),
+                               rtol=1e-9, atol=1e-11)
+    assert solver.factor(owner, A).band.kl == band_of(A).kl
+
+
+def test_a_singular_jacobian_is_a_failed_newton_step_and_an_evaluation_error_propagates():
+    """Newton treats an exactly singular Jacobian as a failed step (damped Newton reports it); an error while
+    evaluating the Jacobian is not swallowed as one."""
+    from granmodel.solvers.newton import damped_newton
+
+    class Singular:
+        fast_method = "chord"
+
+        def residual_values(self, x, p):
+            return np.array([x[0] - 1.0, 0.0 * x[1] + 1.0])
+
+        def residual_and_jacobian(self, x, p):
+            return self.residual_values(x, p), sp.csc_matrix(np.array([[1.0, 0.0], [0.0, 0.0]]))
+
+    solver = NewtonSolver(1e-10, 5)
+    res = damped_newton(Singular(), np.zeros(2), np.zeros(0), 1e-10, 5,
+                        linearise=lambda x, q: solver.linearise(Singular(), x, q))
+    assert not res.converged and "singular" in res.message
+
+    class Broken(Singular):
+        def residual_and_jacobian(self, x, p):
+            raise RuntimeError("CasADi evaluation failed")
+
+    with pytest.raises(RuntimeError, match="CasADi evaluation failed"):
+        solver.solve(Broken(), np.zeros(2), np.zeros(0), fast=False)

@@ -10,6 +10,7 @@ import pickle
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -146,14 +147,17 @@ def test_mx_functions_are_compiled_when_their_c_is_small_and_stay_in_the_vm_othe
     """)
     monkeypatch.setattr(native, "MAX_MX_SOURCE_BYTES", 100)  # every MX function's C is larger
     namespace = {}
-    exec(compile(script, "<large>", "exec"), namespace)  # this process: generated, found too large, marked
-    assert namespace["in_vm"]
-    markers = list((tmp_path / "native").glob("*.too-large"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exec(compile(script, "<large>", "exec"), namespace)  # this process: generated, found too large, marked
+    assert namespace["in_vm"] and not caught
+    markers = list((tmp_path / "native").glob("*.too-large-100"))
     assert len(markers) == 1 and len(list((tmp_path / "native").glob("*.so"))) == 1
-    second = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+    limited = "from granmodel.discretisation import native; native.MAX_MX_SOURCE_BYTES = 100\n" + script
+    second = subprocess.run([sys.executable, "-c", limited], capture_output=True, text=True, timeout=300,
                             env={**os.environ, "GRANMODEL_CACHE_DIR": str(tmp_path), "CC": "false"})
     assert second.returncode == 0 and second.stdout.strip() == "True", second.stderr
-    assert list((tmp_path / "native").glob("*.too-large")) == markers
+    assert list((tmp_path / "native").glob("*.too-large-*")) == markers
 
 
 @needs_compiler

@@ -14,7 +14,10 @@ CasADi — so one compilation serves every mesh, refinement and parameter value,
   else ``~/.cache/granmodel``), under ``native/<key>.so``; it is written to a temporary name and moved into
   place, so that a process never loads a half-written library and two processes compiling the same
   function at once both succeed;
-* only SX functions up to :data:`MAX_INSTRUCTIONS` instructions (:func:`eligible`);
+* only SX functions up to :data:`MAX_INSTRUCTIONS` instructions, and MX functions whose generated C is at
+  most :data:`MAX_MX_SOURCE_BYTES` (:func:`eligible`; checked on the generated file before the compiler runs,
+  because gcc's time grows faster than the code: an MX base state of an earlier build kept it busy for
+  minutes with 4 GB); a larger MX function runs in the VM in every mode and leaves a marker in the cache;
 * ``-ffp-contract=off``: no fused multiply–adds, so the compiled code does the VM's operations in the VM's
   order (tests/test_native.py: residuals, Jacobians and summaries agree with the VM to round-off).
 
@@ -136,7 +139,7 @@ def key(function: ca.Function) -> str:
 def _build(function: ca.Function, cc: list, library: Path) -> None:
     """Generate C for ``function`` and compile it into ``library`` (atomically: temporary name, then move).
     An MX function whose C exceeds :data:`MAX_MX_SOURCE_BYTES` is not compiled: :class:`_TooLarge`, and a marker
-    ``<key>.too-large`` beside the libraries, so that no process generates its code again."""
+    ``<key>.too-large-<limit>`` beside the libraries, so that no process generates its code again under that limit."""
     library.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=library.parent, prefix=".build-") as work:
         name = f"{function.name()}_{library.stem}"
@@ -146,7 +149,10 @@ def _build(function: ca.Function, cc: list, library: Path) -> None:
         source = Path(work) / f"{name}.c"
         size = source.stat().st_size
         if function.is_a("MXFunction") and size > MAX_MX_SOURCE_BYTES:
-            _too_large(library).touch()
+            try:
+                _too_large(library).touch()
+            except OSError:  # a cache that cannot be written: the next process generates it again, that is all
+                pass
             raise _TooLarge(f"{size} bytes of C > {MAX_MX_SOURCE_BYTES}")
         target = Path(work) / f"{name}.so"
         run = subprocess.run([*cc, *FLAGS, str(source), "-o", str(target), "-lm"],
@@ -158,7 +164,8 @@ def _build(function: ca.Function, cc: list, library: Path) -> None:
 
 
 def _too_large(library: Path) -> Path:
-    return library.with_suffix(".too-large")
+    """The marker of a function whose C exceeded the current limit (a larger limit does not read it)."""
+    return library.with_suffix(f".too-large-{MAX_MX_SOURCE_BYTES}")
 
 
 def eligible(function: ca.Function) -> bool:
@@ -216,6 +223,12 @@ class PerMode:
 
     def __init__(self, build):
         self._build, self._built = build, {}
+
+    def __getstate__(self) -> dict:  # copies and pickles carry the recipe, not the built (loaded) functions
+        return {"build": self._build}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["build"])
 
     def __call__(self):
         current = mode()

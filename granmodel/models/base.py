@@ -144,7 +144,7 @@ class Model(ABC):
     chord_refresh_steps: ClassVar[float | None] = None
     # the ends' rows (boundary_residual) built as an MX graph, in which the wall's quadrature sums over its nodes
     # are whole-vector operations, instead of a scalar SX graph; the MX build is compiled where its C is small
-    # (collocation._Assembly._ends_code).  Residual alone / residual and Jacobian, 384 nodes: isotropic SX VM 76 /
+    # (docs/solver.md, native code).  Residual alone / residual and Jacobian, 384 nodes: isotropic SX VM 76 /
     # 155 us, MX VM 18 / 28, MX native 12 / 18; anisotropic SX VM 105 / 187, MX VM 34 / 204, MX native 16 / (C too
     # large: the VM's 204)
     vectorised_ends: ClassVar[bool] = False

@@ -9,8 +9,8 @@ against SuperLU's 273 / 31; anisotropic (2 864, 84/66) 4.5 / 0.25 ms against 11.
 is not narrow (:data:`BAND_FRACTION`) gets SuperLU in the column ordering of least fill.
 
 :func:`band_of` finds the band once per pattern; :class:`BandedLU` factors a matrix of that pattern (its
-nonzeros scattered into LAPACK's band storage by precomputed positions) and solves with it.  Singular
-factors raise RuntimeError, as SuperLU's do.
+nonzeros scattered into LAPACK's band storage by precomputed positions) and solves with it.  A singular
+matrix raises :class:`SingularMatrixError` (a RuntimeError, as SuperLU raises).
 """
 from __future__ import annotations
 
@@ -21,6 +21,11 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 BAND_FRACTION = 0.5  # the band LU is used while LAPACK's band storage, 2·kl + ku + 1 rows, is at most this × n
+
+
+class SingularMatrixError(RuntimeError):
+    """An LU factorisation met an exactly singular matrix (what Newton treats as a failed step, unlike an
+    error in evaluating the Jacobian, which propagates)."""
 
 
 @dataclass(frozen=True)
@@ -68,7 +73,7 @@ def band_of(J: sp.spmatrix) -> Band:
 class BandedLU:
     """LAPACK's band LU with partial pivoting of the square sparse matrix whose nonzeros, in the CSC order of the
     pattern ``band`` was found from (:meth:`Band.fits`), are ``values``; ``solve(b)`` as SuperLU's factors offer
-    it.  RuntimeError if the matrix is singular."""
+    it.  :class:`SingularMatrixError` if the matrix is singular."""
 
     def __init__(self, values: np.ndarray, band: Band):
         if len(values) != len(band.positions):
@@ -79,7 +84,7 @@ class BandedLU:
         self._lu, self._pivots, info = lapack.dgbtrf(storage.reshape((band.rows, band.n), order="F"), band.kl,
                                                      band.ku, overwrite_ab=1)
         if info > 0:
-            raise RuntimeError(f"singular matrix: U[{info - 1}, {info - 1}] = 0 in the band LU")
+            raise SingularMatrixError(f"singular matrix: U[{info - 1}, {info - 1}] = 0 in the band LU")
         if info < 0:
             raise RuntimeError(f"dgbtrf: argument {-info} is invalid")
 

@@ -21,9 +21,10 @@ import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from granmodel.solvers.linear import Band, BandedLU, band_of
+from granmodel.solvers.linear import Band, BandedLU, SingularMatrixError, band_of
 
 CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
 ORDERINGS = ("NATURAL", "COLAMD")  # SuperLU column orderings tried at a discretisation's first factorisation
@@ -59,6 +60,15 @@ class NewtonResult:
         return self.r
 
 
+def _is_own_pattern(problem, J) -> bool:
+    """Whether the CSC matrix ``J`` has ``problem``'s Jacobian pattern (True for a problem that declares none)."""
+    structure = getattr(problem, "jacobian_structure", None)
+    if structure is None:
+        return True
+    row, colind, shape = structure
+    return J.shape == tuple(shape) and np.array_equal(J.indptr, colind) and np.array_equal(J.indices, row)
+
+
 def _residual(problem, x, p) -> np.ndarray:
     return problem.residual_values(x, p)
 
@@ -74,7 +84,7 @@ class NewtonSolver:
 
     def __init__(self, tolerance: float, max_iterations: int):
         self.tolerance, self.max_iterations = tolerance, max_iterations
-        self._factors = weakref.WeakKeyDictionary()  # discretisation -> SuperLU factors of its last chord solve
+        self._factors = weakref.WeakKeyDictionary()  # discretisation -> LU factors of its last chord solve
         self._methods = weakref.WeakKeyDictionary()  # discretisation -> its band (Band) or SuperLU ordering
         self._contractions = weakref.WeakKeyDictionary()  # discretisation -> ‖R‖ ratio its kept factors gave
 
@@ -82,23 +92,32 @@ class NewtonSolver:
         """LU factors of ``J``, a Jacobian of ``problem``, by the method chosen at that discretisation's first
         factorisation (:mod:`granmodel.solvers.linear`): LAPACK's band LU where the pattern is a narrow band
         (the collocation Jacobians: isotropic 32×5, factor / solve 99 / 26 µs against SuperLU's 273 / 31),
-        else SuperLU in the column ordering of least fill (L + U nonzeros) of :data:`ORDERINGS`."""
+        else SuperLU in the column ordering of least fill (L + U nonzeros) of :data:`ORDERINGS`.  ``J`` in any
+        scipy sparse format; the choice is kept only for a matrix of the problem's own pattern
+        (:attr:`CollocationProblem.jacobian_structure`).  :class:`SingularMatrixError` if ``J`` is singular."""
+        if not (isinstance(J, sp.csc_matrix) and J.has_canonical_format):
+            J = sp.csc_matrix(J, copy=True)  # CSC, sorted, duplicates summed: the band's positions are of that order
+            J.sum_duplicates()
         method = self._methods.get(problem)
         if method is None or (isinstance(method, Band) and not method.fits(J)):
             band = band_of(J)
             method = band if band.narrow else self._least_fill_ordering(J)
-            self._methods[problem] = method
+            if _is_own_pattern(problem, J):
+                self._methods[problem] = method
         if isinstance(method, Band):
             return BandedLU(J.data, method)
-        return spla.splu(J, permc_spec=method)
+        try:
+            return spla.splu(J, permc_spec=method)
+        except RuntimeError as exc:  # SuperLU's "Factor is exactly singular"
+            raise SingularMatrixError(str(exc)) from exc
 
     def linearise(self, problem, x, p) -> tuple:
         """(R, LU factors of the Jacobian) at (x, p): the Jacobian's nonzeros factored by :meth:`factor`'s
         method, without a scipy matrix where it is the band LU (building one costs more than the factors'
-        solve)."""
+        solve).  Evaluation errors propagate; a singular Jacobian raises :class:`SingularMatrixError`."""
         method = self._methods.get(problem)
-        if isinstance(method, Band):
-            r, values = problem.residual_and_jacobian_values(x, p)
+        if isinstance(method, Band) and hasattr(problem, "residual_and_jacobian_values"):
+            r, values = problem.residual_and_jacobian_values(x, p)  # the pattern the band was kept for
             return r, BandedLU(values, method)
         r, J = problem.residual_and_jacobian(x, p)
         return r, self.factor(problem, J)
@@ -114,7 +133,7 @@ class NewtonSolver:
                 continue
             trials[name] = lu.L.nnz + lu.U.nnz
         if not trials:
-            raise RuntimeError("the Jacobian is singular in every column ordering")
+            raise SingularMatrixError("the Jacobian is singular in every column ordering")
         return min(trials, key=trials.get)
 
     def prime(self, problem, x, p) -> None:
@@ -143,7 +162,7 @@ class NewtonSolver:
             res, lu = chord_newton(problem, x0, p, self.tolerance, its, given,
                                    linearise=lambda x, q: self.linearise(problem, x, q),
                                    expected_contraction=self.contraction(problem),
-                                   refresh_steps=problem.chord_refresh_steps)
+                                   refresh_steps=getattr(problem, "chord_refresh_steps", None))
             if lu is not None:
                 self._factors[problem] = lu
             # what the factors the next solve is given did: measured on this solve's given factors, unknown
@@ -178,7 +197,10 @@ def superlu_linearise(problem, permc_spec: str = "NATURAL"):
     linearisation of :func:`chord_newton` (natural order) and :func:`damped_newton` (COLAMD)."""
     def linearise(x, p):
         r, J = problem.residual_and_jacobian(x, p)
-        return r, spla.splu(J, permc_spec=permc_spec)
+        try:
+            return r, spla.splu(J, permc_spec=permc_spec)
+        except RuntimeError as exc:  # SuperLU's "Factor is exactly singular"
+            raise SingularMatrixError(str(exc)) from exc
     return linearise
 
 
@@ -190,7 +212,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
     The first steps reuse ``lu`` if given (in a sweep: the factors of the neighbouring point's
     Jacobian) — unless, with ``expected_contraction`` ρ (what such factors did last time) and ``refresh_steps``,
     the steps they would need from the start's ‖R‖∞, log(‖R‖/tol)/log(1/ρ), exceed ``refresh_steps``: then the
-    Jacobian is factored at the start instead (:data:`CHORD_REFRESH_STEPS`).  Any factors are safe: a step is
+    Jacobian is factored at the start instead (``Model.chord_refresh_steps``, docs/solver.md).  Any factors are safe: a step is
     taken only if it lowers ‖R‖∞, stale factors are replaced as soon as one does not, and convergence is judged
     on the residual alone.  Returns (result, the last factors, or None); the result's ``contraction`` is the
     largest ratio of a step on the given factors (None if none was taken on them).
@@ -213,7 +235,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         if lu is None:
             try:
                 lu = (superlu_linearise(problem) if linearise is None else linearise)(x, p)[1]
-            except RuntimeError:
+            except SingularMatrixError:
                 break
             last = lu
             fresh, factorisations = True, factorisations + 1
@@ -253,7 +275,7 @@ def damped_newton(problem, x0, p, tolerance, max_iterations, linearise=None) -> 
                 warnings.simplefilter("error", spla.MatrixRankWarning)  # exactly singular: a failed step
                 r_now, lu = linearise(x, p)
                 step = lu.solve(-r_now)
-        except (RuntimeError, spla.MatrixRankWarning) as exc:  # singular factorisation
+        except (SingularMatrixError, spla.MatrixRankWarning) as exc:  # singular factorisation
             return NewtonResult(x, False, it, res, "damped-newton", f"singular Jacobian: {exc}", history, r=r)
         if not np.all(np.isfinite(step)):
             return NewtonResult(x, False, it, res, "damped-newton", "singular Jacobian", history, r=r)

@@ -28,7 +28,7 @@ M and F, D once χ is eliminated, leaving
 from __future__ import annotations
 
 from collections import OrderedDict
-from functools import cached_property
+from functools import cached_property, partial
 from math import pi, sqrt
 
 import casadi as ca
@@ -303,28 +303,30 @@ class IsotropicFreeSurface(Model):
         product with X), λ there refined on p(ν, T) = m_t(1 − x) ((5.1)–(5.3)) by :func:`compiled_summary.point_function`'s
         four Newton steps (native code where available, mapped over the points), put in ``coarse``'s order.
         Built once per pair of meshes (the most recent few kept) and native-code mode."""
-        def build(current: str) -> NumericFunction:
-            ns, na = self.states.size, self.algebraics.size
-            if "lam" not in self._functions:
-                self._functions["lam"] = point_function(self, ("lam",))
-            xn, x = coarse.mesh, coarse.collocation_x().ravel()
-            Ly, La = fine.interpolation_matrices(np.concatenate([xn, x]))
-            X, m_t, e = ca.MX.sym("X", fine.n_unknowns), ca.MX.sym("m_t"), ca.MX.sym("e")
-            y, a = ca.mtimes(sparse_dm(Ly), X), ca.mtimes(sparse_dm(La), X)
-            states, guess = y[len(xn) * ns:], a[len(xn) * na:]
-            lam = native.compiled(self._functions["lam"], current).map(len(x), [False, False, False, True, True], [False])(
-                ca.reshape(states, ns, len(x)), ca.reshape(guess, na, len(x)), ca.DM(x).T, m_t, e)
-            pos = coarse.positions  # where each value goes in coarse's X
-            target = np.concatenate([pos["nodes"].ravel(), pos["states"].ravel(), pos["algebraic"].ravel()])
-            if coarse.n_end_algebraic or sorted(target.tolist()) != list(range(coarse.n_unknowns)):
-                raise ValueError("packing_function: the coarse mesh has unknowns other than nodes and collocation values")
-            values = ca.vertcat(y[:len(xn) * ns], states, ca.vec(lam))
-            return NumericFunction(ca.Function("pack", [X, m_t, e], [values[np.argsort(target).tolist()]]))
-
         table = self._functions.setdefault("packings", OrderedDict())
-        entry = recall(table, (id(fine), id(coarse)), lambda: (fine, coarse, native.PerMode(build)), COMPILED_SUMMARIES_KEPT,
-                       valid=lambda found: found[0] is fine and found[1] is coarse)
+        entry = recall(table, (id(fine), id(coarse)),
+                       lambda: (fine, coarse, native.PerMode(partial(self._build_packing, fine, coarse))),
+                       COMPILED_SUMMARIES_KEPT, valid=lambda found: found[0] is fine and found[1] is coarse)
         return entry[2]()
+
+    def _build_packing(self, fine, coarse, current: str) -> NumericFunction:
+        """:meth:`packing_function`'s function for native-code mode ``current``."""
+        ns, na = self.states.size, self.algebraics.size
+        if "lam" not in self._functions:
+            self._functions["lam"] = point_function(self, ("lam",))
+        xn, x = coarse.mesh, coarse.collocation_x().ravel()
+        Ly, La = fine.interpolation_matrices(np.concatenate([xn, x]))
+        X, m_t, e = ca.MX.sym("X", fine.n_unknowns), ca.MX.sym("m_t"), ca.MX.sym("e")
+        y, a = ca.mtimes(sparse_dm(Ly), X), ca.mtimes(sparse_dm(La), X)
+        states, guess = y[len(xn) * ns:], a[len(xn) * na:]
+        lam = native.compiled(self._functions["lam"], current).map(len(x), [False, False, False, True, True], [False])(
+            ca.reshape(states, ns, len(x)), ca.reshape(guess, na, len(x)), ca.DM(x).T, m_t, e)
+        pos = coarse.positions  # where each value goes in coarse's X
+        target = np.concatenate([pos["nodes"].ravel(), pos["states"].ravel(), pos["algebraic"].ravel()])
+        if coarse.n_end_algebraic or sorted(target.tolist()) != list(range(coarse.n_unknowns)):
+            raise ValueError("packing_function: the coarse mesh has unknowns other than nodes and collocation values")
+        values = ca.vertcat(y[:len(xn) * ns], states, ca.vec(lam))
+        return NumericFunction(ca.Function("pack", [X, m_t, e], [values[np.argsort(target).tolist()]]))
 
     def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
         """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);
