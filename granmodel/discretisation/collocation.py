@@ -22,7 +22,8 @@ What Newton evaluates is an MX Function calling two pieces: the intervals' rows 
 (:mod:`granmodel.discretisation.native`) the compiled interval function mapped over the intervals, else one
 SX graph with the interval's inlined N times (in CasADi's VM twice as fast as a map over the intervals) —
 and the ends' rows, built as an MX graph for a model that declares ``vectorised_ends`` (the wall's quadrature
-sums as whole-vector operations; merged by ``ca.cse``, which is cheap there), else as SX.  The whole
+sums as whole-vector operations; merged by ``ca.cse``, which is cheap there; compiled as native code where its
+C is small, :func:`granmodel.discretisation.native.eligible`), else as SX (in the VM).  The whole
 residual as one SX graph (:attr:`CollocationProblem.symbolic`), for what differentiates or embeds it, is
 built on first use.  CasADi's AD of that graph gives the same pattern and values as the assembled
 Jacobian (tests/test_collocation.py) in 3–5× the build time.
