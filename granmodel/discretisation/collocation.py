@@ -41,6 +41,7 @@ import casadi as ca
 import numpy as np
 
 from granmodel.discretisation import native
+from granmodel.discretisation.meshes import interval_index
 from granmodel.memo import recall
 
 CACHED_MIN_POINTS = 64  # interpolant: point sets of at least this many points go through cached sparse
@@ -177,6 +178,17 @@ class EndRows:
     sparsity: ca.Sparsity
     base_sizes: dict
     top_sizes: dict
+
+
+@lru_cache(maxsize=64)
+def _lagrange_denominators(points: bytes, count: int) -> np.ndarray:
+    """Π_{r≠k} (x_k − x_r) for the points x (their float64 bytes), read-only."""
+    x = np.frombuffer(points, float, count)
+    gaps = x[:, None] - x[None, :]
+    np.fill_diagonal(gaps, 1.0)
+    out = np.prod(gaps, axis=1)
+    out.flags.writeable = False
+    return out
 
 
 @lru_cache(maxsize=None)
@@ -528,21 +540,22 @@ class CollocationProblem:
         return self.mesh[:-1, None] + h[:, None] * self.tau[None, 1:]
 
     def _locate(self, x):
-        x = np.clip(np.asarray(x, float), self.mesh[0], self.mesh[-1])
-        i = np.clip(np.searchsorted(self.mesh, x, side="right") - 1, 0, self.n_intervals - 1)
+        x = np.minimum(np.maximum(np.asarray(x, float), self.mesh[0]), self.mesh[-1])  # np.clip, without its wrapper
+        i = interval_index(self.mesh, x)
         return i, (x - self.mesh[i]) / (self.mesh[i + 1] - self.mesh[i])
 
     @staticmethod
     def _lagrange(points: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Lagrange basis through ``points`` evaluated at s, shape (len(s), len(points)):
-        ℓ_k(s) = Π_{r≠k} (s − x_r)/(x_k − x_r), from prefix and suffix products of (s − x_r)."""
+        ℓ_k(s) = Π_{r≠k} (s − x_r)/(x_k − x_r), from prefix and suffix products of (s − x_r) (in place, the
+        denominators once per point set: :func:`_lagrange_denominators`)."""
         diff = np.asarray(s, float)[:, None] - points[None, :]
-        ones = np.ones((len(diff), 1))
-        prefix = np.cumprod(np.hstack([ones, diff[:, :-1]]), axis=1)
-        suffix = np.cumprod(np.hstack([ones, diff[:, :0:-1]]), axis=1)[:, ::-1]
-        gaps = points[:, None] - points[None, :]
-        np.fill_diagonal(gaps, 1.0)
-        return prefix * suffix / np.prod(gaps, axis=1)[None, :]
+        n, K = diff.shape
+        prefix, suffix = np.ones((n, K)), np.ones((n, K))
+        if K > 1:
+            np.cumprod(diff[:, :-1], axis=1, out=prefix[:, 1:])
+            np.cumprod(diff[:, :0:-1], axis=1, out=suffix[:, -2::-1])  # suffix[:, k] = Π_{r>k} (s − x_r)
+        return prefix * suffix / _lagrange_denominators(points.tobytes(), K)[None, :]
 
     def interpolant(self, X: np.ndarray):
         """Callable x ↦ (states (len(x), ns), algebraics (len(x), na)) from the collocation polynomials.

@@ -10,6 +10,14 @@ AIM = 0.5  # a refinement is predicted to bring the estimate to this fraction of
 #            the faster order, to the target itself: the two aims are the hysteresis between them)
 
 
+def interval_index(mesh: np.ndarray, x):
+    """The index i of the mesh interval [mesh[i], mesh[i+1]) holding x — the first interval below the mesh, the
+    last at or beyond its end — for a number or an array (np.minimum/np.maximum: np.clip's wrapper costs ~10 µs a
+    call on the evaluators' small arrays)."""
+    i = np.searchsorted(mesh, x, side="right") - 1
+    return np.minimum(np.maximum(i, 0), len(mesh) - 2)
+
+
 def intervals_for(n_intervals: int, estimate: float, target: float, order: int) -> int:
     """The intervals at which the error estimate is predicted to be ``target``, from its value
     ``estimate`` on ``n_intervals`` and the estimate taken ∝ N^−order, rounded up to a multiple of MESH_STEP

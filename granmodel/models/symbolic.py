@@ -14,6 +14,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from granmodel.discretisation.meshes import interval_index
+
 
 def lagrange_basis(points: np.ndarray, s) -> list:
     """ℓ_k(s) = Π_{r≠k} (s − x_r)/(x_k − x_r) for a float or a CasADi scalar s."""
@@ -49,7 +51,7 @@ class SymbolicCollocation:
     def interval_of(self, c_value: float) -> int:
         """The mesh interval holding the coordinate value c_value (as ``CollocationProblem.interpolant``)."""
         c = float(np.clip(c_value, self.mesh[0], self.mesh[-1]))
-        return int(np.clip(np.searchsorted(self.mesh, c, side="right") - 1, 0, len(self.mesh) - 2))
+        return int(interval_index(self.mesh, c))
 
     def at(self, c, c_value: float | None = None):
         """(states, algebraics) at coordinate c (a float, or a CasADi expression whose value is c_value),

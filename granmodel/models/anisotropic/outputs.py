@@ -5,6 +5,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 
+from granmodel.discretisation.meshes import interval_index
 from granmodel.layout import deviator_from_pairs
 from granmodel.models.base import Output
 from granmodel.models.outputs import (
@@ -192,7 +193,7 @@ class AnisotropicOutputs(Outputs):
         """z(ζ) = ∫_0^ζ m_t e^{−ζ'}/ν dζ'."""
         zeta = np.atleast_1d(np.asarray(zeta, float))
         mesh = self.compiled.mesh
-        i = np.clip(np.searchsorted(mesh, zeta, side="right") - 1, 0, len(mesh) - 2)
+        i = interval_index(mesh, zeta)
         return self._cumulative_z[i] + self._segment_z(mesh[i], zeta)
 
     def _dense_zeta(self, per_interval: int = 8) -> np.ndarray:
@@ -321,7 +322,7 @@ class AnisotropicOutputs(Outputs):
         # the truncation ζ_top, and the Gauss nodes of the partial segments of height(z_peak), height(β)
         mesh = self.compiled.mesh
         ends = np.array([z_peak, z99])
-        i = np.clip(np.searchsorted(mesh, ends, side="right") - 1, 0, len(mesh) - 2)
+        i = interval_index(mesh, ends)
         points = np.concatenate([[0.0, z_top, z_peak, self.zeta_top], _segment_nodes(mesh[i], ends).ravel()])
         y, lam = self.state(points)
         nu = self.model.packing(lam)[0]

@@ -36,6 +36,7 @@ import numpy as np
 
 from granmodel.discretisation import native
 from granmodel.discretisation.collocation import NumericFunction, sparse_dm
+from granmodel.discretisation.meshes import interval_index
 from granmodel.models.isotropic.outputs import HEIGHT_RULE, MASS_FRACTION_HEIGHT, interval_rule, peak_scan
 from granmodel.models.outputs import slip_direction_deg
 from granmodel.models.symbolic import lagrange_basis
@@ -141,7 +142,7 @@ class IsotropicCompiledSummary:
         self._colloc_x = compiled.collocation_x()
         self._whole_x, self._whole_w, self._whole_at_collocation = interval_rule(compiled)
         g, wgl = HEIGHT_RULE
-        j = int(np.clip(np.searchsorted(mesh, MASS_FRACTION_HEIGHT, side="right") - 1, 0, len(mesh) - 2))
+        j = int(interval_index(mesh, MASS_FRACTION_HEIGHT))
         self._beta_interval = j
         self._partial = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * (g + 1.0) + mesh[j]
         self._partial_weights = 0.5 * (MASS_FRACTION_HEIGHT - mesh[j]) * wgl

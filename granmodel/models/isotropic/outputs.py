@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import simpson
 
+from granmodel.discretisation.meshes import interval_index
 from granmodel.models.base import Output
 from granmodel.models.outputs import (
     COMMON_PROFILES,
@@ -155,7 +156,7 @@ class IsotropicOutputs(Outputs):
         xc, wc, _ = interval_rule(self.compiled)  # whole intervals
         whole = ((self._h(xc.ravel()).reshape(xc.shape) - h_top) / (1.0 - xc) * wc).sum(axis=1)
         cumulative = np.concatenate([[0.0], np.cumsum(whole)])
-        i = np.clip(np.searchsorted(mesh, x, side="right") - 1, 0, len(mesh) - 2)
+        i = interval_index(mesh, x)
         partial = smooth_integral(mesh[i], x)
         with np.errstate(divide="ignore"):
             return cumulative[i] + partial - h_top * np.log1p(-x)
