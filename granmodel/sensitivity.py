@@ -38,6 +38,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 from pydantic import ValidationError
 
+from granmodel.discretisation.meshes import same_mesh
 from granmodel.errors import InputError
 from granmodel.layout import SYMMETRIC_PAIRS
 from granmodel.models.base import ProblemSetup
@@ -363,7 +364,7 @@ class Linearisation:
         self.sim = sim = Build(solution.problem)
         d = solution.discrete
         if d.model != sim.model_cls.name or len(d.unknowns) != sim.compiled.n_unknowns \
-                or not np.array_equal(d.mesh, sim.compiled.mesh):
+                or not same_mesh(d.mesh, sim.compiled.mesh):
             raise InputError("the solution's discretisation is not its problem's build (a solution rebuilt from a file "
                              "holds no discrete state: solve it again)")
         self.X0, self.p0 = np.asarray(d.unknowns, float), np.asarray(sim.p, float).ravel()

@@ -21,7 +21,7 @@ import numpy as np
 
 from granmodel import registry
 from granmodel.discretisation.cache import CompiledCache, default_cache
-from granmodel.discretisation.meshes import refinement
+from granmodel.discretisation.meshes import refinement, same_mesh
 from granmodel.errors import NoSteadyStateError, NotConvergedError
 from granmodel.models.base import ProblemSetup
 from granmodel.models.outputs import MASS_FRACTION_HEIGHT
@@ -155,7 +155,7 @@ class Simulation:
     @staticmethod
     def _fits(unknowns, mesh, compiled) -> bool:
         """Whether ``unknowns`` on ``mesh`` are a vector of ``compiled``'s discretisation."""
-        return len(unknowns) == compiled.n_unknowns and (mesh is compiled.mesh or np.array_equal(mesh, compiled.mesh))
+        return len(unknowns) == compiled.n_unknowns and same_mesh(mesh, compiled.mesh)
 
     def _same_build(self, d: Discrete | None) -> bool:
         """Whether ``d`` is of this model with this build structure."""

@@ -18,6 +18,11 @@ def interval_index(mesh: np.ndarray, x):
     return np.minimum(np.maximum(i, 0), len(mesh) - 2)
 
 
+def same_mesh(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two meshes are the same: one build's (read-only, shared) array, or equal node for node."""
+    return a is b or np.array_equal(a, b)
+
+
 def intervals_for(n_intervals: int, estimate: float, target: float, order: int) -> int:
     """The intervals at which the error estimate is predicted to be ``target``, from its value
     ``estimate`` on ``n_intervals`` and the estimate taken ∝ N^−order, rounded up to a multiple of MESH_STEP

@@ -50,8 +50,7 @@ class SymbolicCollocation:
 
     def interval_of(self, c_value: float) -> int:
         """The mesh interval holding the coordinate value c_value (as ``CollocationProblem.interpolant``)."""
-        c = float(np.clip(c_value, self.mesh[0], self.mesh[-1]))
-        return int(interval_index(self.mesh, c))
+        return int(interval_index(self.mesh, float(c_value)))  # below / beyond the mesh: its first / last interval
 
     def at(self, c, c_value: float | None = None):
         """(states, algebraics) at coordinate c (a float, or a CasADi expression whose value is c_value),

@@ -88,11 +88,6 @@ class BandedLU:
         if info < 0:
             raise RuntimeError(f"dgbtrf: argument {-info} is invalid")
 
-    @property
-    def nnz(self) -> int:
-        """Entries of the band storage (what the factors hold)."""
-        return int(self._lu.size)
-
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x with J x = b (b a vector)."""
         x, info = lapack.dgbtrs(self._lu, self.band.kl, self.band.ku, b, self._pivots)

@@ -69,6 +69,15 @@ def _is_own_pattern(problem, J) -> bool:
     return J.shape == tuple(shape) and np.array_equal(J.indptr, colind) and np.array_equal(J.indices, row)
 
 
+def _superlu(J, permc_spec: str):
+    """SuperLU's factors of ``J`` in the column ordering ``permc_spec``; :class:`SingularMatrixError` for its
+    "Factor is exactly singular"."""
+    try:
+        return spla.splu(J, permc_spec=permc_spec)
+    except RuntimeError as exc:
+        raise SingularMatrixError(str(exc)) from exc
+
+
 def _residual(problem, x, p) -> np.ndarray:
     return problem.residual_values(x, p)
 
@@ -106,10 +115,7 @@ class NewtonSolver:
                 self._methods[problem] = method
         if isinstance(method, Band):
             return BandedLU(J.data, method)
-        try:
-            return spla.splu(J, permc_spec=method)
-        except RuntimeError as exc:  # SuperLU's "Factor is exactly singular"
-            raise SingularMatrixError(str(exc)) from exc
+        return _superlu(J, method)
 
     def linearise(self, problem, x, p) -> tuple:
         """(R, LU factors of the Jacobian) at (x, p): the Jacobian's nonzeros factored by :meth:`factor`'s
@@ -197,10 +203,7 @@ def superlu_linearise(problem, permc_spec: str = "NATURAL"):
     linearisation of :func:`chord_newton` (natural order) and :func:`damped_newton` (COLAMD)."""
     def linearise(x, p):
         r, J = problem.residual_and_jacobian(x, p)
-        try:
-            return r, spla.splu(J, permc_spec=permc_spec)
-        except RuntimeError as exc:  # SuperLU's "Factor is exactly singular"
-            raise SingularMatrixError(str(exc)) from exc
+        return r, _superlu(J, permc_spec)
     return linearise
 
 

@@ -17,7 +17,7 @@ from pydantic import ValidationError
 from tqdm import tqdm  # the terminal bar: tqdm.auto warns in a notebook kernel without ipywidgets
 
 from granmodel import registry
-from granmodel.discretisation.meshes import coarsening
+from granmodel.discretisation.meshes import coarsening, same_mesh
 from granmodel.errors import GranmodelError, InputError
 from granmodel.io import atomic_write_json, atomic_write_text, envelope, read_result, strict
 from granmodel.parameters.problem import Problem
@@ -305,11 +305,6 @@ class Chain:
         return (self.points[-1].solution, self.points[-1].value) if self.points else (None, None)
 
 
-def _same_mesh(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether two meshes are the same (the same build's array, or equal)."""
-    return a is b or np.array_equal(a, b)
-
-
 def prediction(value, chain: Chain) -> Discrete | None:
     """The unknowns at ``value`` extrapolated from the chain's last converged points (natural-parameter
     continuation's predictor): the Lagrange polynomial through those of the most recent point's model,
@@ -328,7 +323,7 @@ def prediction(value, chain: Chain) -> Discrete | None:
     for point in reversed(chain.points):
         d = point.solution.discrete
         if not _is_number(point.value) or d is None or d.model != last.model or d.structure != last.structure \
-                or len(d.unknowns) != len(last.unknowns) or not _same_mesh(d.mesh, last.mesh):
+                or len(d.unknowns) != len(last.unknowns) or not same_mesh(d.mesh, last.mesh):
             break
         xs.append(float(point.value))
         discretes.append(d)
@@ -339,7 +334,7 @@ def prediction(value, chain: Chain) -> Discrete | None:
     unknowns = sum(w * d.unknowns for w, d in zip(weights, discretes))
     halves = [d.half for d in discretes]
     half = None
-    if all(h is not None and len(h.offset) == len(halves[0].offset) and _same_mesh(h.mesh, halves[0].mesh)
+    if all(h is not None and len(h.offset) == len(halves[0].offset) and same_mesh(h.mesh, halves[0].mesh)
            for h in halves):
         half = HalfMesh(halves[0].mesh, sum(w * h.offset for w, h in zip(weights, halves)))
     return Discrete(last.model, last.mesh, unknowns, dict(last.structure), half)

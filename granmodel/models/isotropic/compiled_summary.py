@@ -81,6 +81,15 @@ def point_function(model, fields=POINT_FIELDS, refine_steps: int = REFINE_STEPS)
     return ca.Function("iso_point", [y, a, x, m_t, e], [ca.vertcat(*[values[f] for f in fields])])
 
 
+def map_points(point: ca.Function, current: str, ns: int, na: int, y, a, x, m_t, e):
+    """A :func:`point_function` over many points inside an MX graph: its native code for mode ``current`` where
+    compiled, mapped over the columns of y (ns × n) and a (na × n), given point by point as vectors, at the
+    points x (n numbers); m_t and e given once for all points.  The (fields × n) result."""
+    n = len(x)
+    return native.compiled(point, current).map(n, [False, False, False, True, True], [False])(
+        ca.reshape(y, ns, n), ca.reshape(a, na, n), ca.DM(np.asarray(x, float)).T, m_t, e)
+
+
 def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
     """(Y, A, a, b, lo, hi, m_t, e, z_a, h_top) ↦ (x*, ν(x*), z(x*), last Newton step): the root of dν/dx in the
     bracket [lo, hi] ⊂ [a, b] of one mesh interval, by Newton safeguarded by bisection, from the interval's
@@ -169,11 +178,8 @@ class IsotropicCompiledSummary:
         m_t, e = p[self._m_t], p[self._e]
         N, d = self._colloc_x.shape
 
-        def mapped(name, y, a, x):  # the point function over the columns of y, a and the points x; m_t, e once
-            fn = native.compiled(f[name], current)
-            n = len(x)
-            return fn.map(n, [False, False, False, True, True], [False])(
-                ca.reshape(y, ns, n), ca.reshape(a, na, n), ca.DM(np.asarray(x, float)).T, m_t, e)
+        def mapped(name, y, a, x):
+            return map_points(f[name], current, ns, na, y, a, x, m_t, e)
 
         states, algebraic = compiled.positions["states"], compiled.positions["algebraic"]
         colloc = mapped("collocation", X[states.reshape(-1).tolist()], X[algebraic.reshape(-1).tolist()],

@@ -48,6 +48,7 @@ from granmodel.models.isotropic.compiled_summary import (
     COLLOCATION_FIELDS,
     COLLOCATION_REFINE_STEPS,
     IsotropicCompiledSummary,
+    map_points,
     peak_function,
     point_function,
 )
@@ -319,8 +320,7 @@ class IsotropicFreeSurface(Model):
         X, m_t, e = ca.MX.sym("X", fine.n_unknowns), ca.MX.sym("m_t"), ca.MX.sym("e")
         y, a = ca.mtimes(sparse_dm(Ly), X), ca.mtimes(sparse_dm(La), X)
         states, guess = y[len(xn) * ns:], a[len(xn) * na:]
-        lam = native.compiled(self._functions["lam"], current).map(len(x), [False, False, False, True, True], [False])(
-            ca.reshape(states, ns, len(x)), ca.reshape(guess, na, len(x)), ca.DM(x).T, m_t, e)
+        lam = map_points(self._functions["lam"], current, ns, na, states, guess, x, m_t, e)
         pos = coarse.positions  # where each value goes in coarse's X
         target = np.concatenate([pos["nodes"].ravel(), pos["states"].ravel(), pos["algebraic"].ravel()])
         if coarse.n_end_algebraic or sorted(target.tolist()) != list(range(coarse.n_unknowns)):
