@@ -129,24 +129,31 @@ def test_a_mesh_that_is_not_increasing_is_refused():
         CollocationProblem(sim.model, 3, 5, [0.0, 0.5, 0.4, 1.0])
 
 
-def test_the_chord_factors_are_the_band_lu_of_the_collocation_jacobian(solved):
-    """NewtonSolver.factor picks LAPACK's band LU for a collocation Jacobian (a narrow band in the order of the
-    unknowns), linearise gives the same factors from the nonzeros alone, and they solve the Jacobian's systems."""
+def test_the_chord_factors_of_the_collocation_jacobian(solved):
+    """NewtonSolver.factor picks LAPACK's band LU for the isotropic collocation Jacobian (a narrow band in the order
+    of the unknowns) and the static condensation of its interval blocks for the anisotropic one (fewer flops a
+    solve by :attr:`Condensation.worthwhile`); linearise gives the same factors from the nonzeros alone, and
+    they solve the Jacobian's systems (the condensation to within 10× the band LU's backward error)."""
     from granmodel import NewtonSolver
-    from granmodel.solvers.linear import BandedLU, band_of
+    from granmodel.solvers.linear import BandedLU, CondensedLU, band_of, condensation_of
 
     sim, X, Y, p = solved
     r, J = sim.compiled.residual_and_jacobian(Y, p)
     band = band_of(J)
     assert band.narrow and band.kl < J.shape[0] // 4 and band.ku < J.shape[0] // 4
+    condensation = condensation_of(J, sim.compiled.interval_blocks)
+    assert condensation is not None and condensation.worthwhile == (sim.model_cls.name == "anisotropic")
     solver = NewtonSolver(1e-10, 20)
     lu = solver.factor(sim.compiled, J)
-    assert isinstance(lu, BandedLU)
+    assert isinstance(lu, CondensedLU if condensation.worthwhile else BandedLU)
     r2, again = solver.linearise(sim.compiled, Y, p)
     np.testing.assert_array_equal(r2, r)
     b = np.linspace(1.0, 2.0, J.shape[0])
     np.testing.assert_array_equal(again.solve(b), lu.solve(b))
-    assert np.max(np.abs(J @ lu.solve(b) - b)) <= 1e-9 * np.max(np.abs(b)) * max(1.0, abs(J).max())
+    banded = BandedLU(J.data, band).solve(b)
+    backward = np.max(np.abs(J @ banded - b))
+    assert backward <= 1e-9 * np.max(np.abs(b)) * max(1.0, abs(J).max())
+    assert np.max(np.abs(J @ lu.solve(b) - b)) <= max(10.0 * backward, 1e-14 * np.max(np.abs(b)))
 
 
 def test_refinement_and_coarsening_follow_the_error_model():

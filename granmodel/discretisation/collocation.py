@@ -43,6 +43,7 @@ import numpy as np
 from granmodel.discretisation import native
 from granmodel.discretisation.meshes import interval_index
 from granmodel.memo import recall
+from granmodel.solvers.linear import IntervalBlocks
 
 CACHED_MIN_POINTS = 64  # interpolant: point sets of at least this many points go through cached sparse
 #                         interpolation matrices; smaller ones are evaluated directly
@@ -409,6 +410,7 @@ class CollocationProblem:
             raise RuntimeError("overlapping Jacobian blocks")  # every row belongs to one block
         colind = np.concatenate([[0], np.cumsum(np.bincount(col, minlength=n))])
         self._n_base = n_base
+        self._interval_rows = interval_rows
         for index in (row, colind):
             index.flags.writeable = False
         self._csc_structure = (row, colind, (n, n))
@@ -480,6 +482,16 @@ class CollocationProblem:
     def residual_and_jacobian_values(self, X, p) -> tuple:
         """R and the Jacobian's nonzeros in the CSC order of :attr:`jacobian_structure` (numpy vectors)."""
         return tuple(self._numeric_functions(native.mode())[1](X, p))
+
+    @cached_property
+    def interval_blocks(self) -> IntervalBlocks:
+        """Where the Jacobian's interval blocks are (:class:`~granmodel.solvers.linear.IntervalBlocks`, for the
+        static condensation): per interval its collocation-point unknowns, its d(ns + na) collocation rows, its
+        ns continuity rows, and the node states."""
+        pos, m = self.positions, self.degree * (self.n_states + self.n_algebraic)
+        interior = np.concatenate([pos["states"], pos["algebraic"]], axis=2).reshape(self.n_intervals, -1)
+        rows = self._interval_rows
+        return IntervalBlocks(interior, rows[:, :m], rows[:, m:], pos["nodes"])
 
     @property
     def jacobian_structure(self) -> tuple:

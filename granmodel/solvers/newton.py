@@ -24,7 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from granmodel.solvers.linear import Band, BandedLU, SingularMatrixError, band_of
+from granmodel.solvers.linear import (Band, BandedLU, Condensation, CondensedLU, SingularMatrixError, band_of,
+                                     condensation_of)
 
 CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
 ORDERINGS = ("NATURAL", "COLAMD")  # SuperLU column orderings tried at a discretisation's first factorisation
@@ -69,6 +70,18 @@ def _is_own_pattern(problem, J) -> bool:
     return J.shape == tuple(shape) and np.array_equal(J.indptr, colind) and np.array_equal(J.indices, row)
 
 
+def _factors(values: np.ndarray, method):
+    """The factors of the matrix with nonzeros ``values`` in ``method``'s pattern: the band LU of a :class:`Band`; of
+    a :class:`Condensation`, the condensed LU, or the band LU of the whole pattern where an interval block is
+    singular (the condensation eliminates through the blocks; the band LU pivots across them)."""
+    if isinstance(method, Band):
+        return BandedLU(values, method)
+    try:
+        return CondensedLU(values, method)
+    except SingularMatrixError:
+        return BandedLU(values, method.full_band)
+
+
 def _superlu(J, permc_spec: str):
     """SuperLU's factors of ``J`` in the column ordering ``permc_spec``; :class:`SingularMatrixError` for its
     "Factor is exactly singular"."""
@@ -99,32 +112,44 @@ class NewtonSolver:
 
     def factor(self, problem, J):
         """LU factors of ``J``, a Jacobian of ``problem``, by the method chosen at that discretisation's first
-        factorisation (:mod:`granmodel.solvers.linear`): LAPACK's band LU where the pattern is a narrow band
-        (the collocation Jacobians: isotropic 32×5, factor / solve 99 / 26 µs against SuperLU's 273 / 31),
-        else SuperLU in the column ordering of least fill (L + U nonzeros) of :data:`ORDERINGS`.  ``J`` in any
-        scipy sparse format; the choice is kept only for a matrix of the problem's own pattern
+        factorisation (:mod:`granmodel.solvers.linear`): where the pattern is a narrow band, LAPACK's band LU
+        (the isotropic 32×5 collocation Jacobian, factor / solve 99 / 26 µs against SuperLU's 273 / 31), or, where
+        the problem declares its interval blocks (:attr:`CollocationProblem.interval_blocks`) and condensing them
+        saves enough of the solve's work (:attr:`Condensation.worthwhile`: the anisotropic Jacobians), the static
+        condensation; else SuperLU in the column ordering of least fill (L + U nonzeros) of :data:`ORDERINGS`.
+        ``J`` in any scipy sparse format; the choice is kept only for a matrix of the problem's own pattern
         (:attr:`CollocationProblem.jacobian_structure`).  :class:`SingularMatrixError` if ``J`` is singular."""
         if not (isinstance(J, sp.csc_matrix) and J.has_canonical_format):
             J = sp.csc_matrix(J, copy=True)  # CSC, sorted, duplicates summed: the band's positions are of that order
             J.sum_duplicates()
         method = self._methods.get(problem)
-        if method is None or (isinstance(method, Band) and not method.fits(J)):
-            band = band_of(J)
-            method = band if band.narrow else self._least_fill_ordering(J)
+        if method is None or (isinstance(method, (Band, Condensation)) and not method.fits(J)):
+            method = self._method_for(problem, J)
             if _is_own_pattern(problem, J):
                 self._methods[problem] = method
-        if isinstance(method, Band):
-            return BandedLU(J.data, method)
+        if isinstance(method, (Band, Condensation)):
+            return _factors(J.data, method)
         return _superlu(J, method)
+
+    def _method_for(self, problem, J):
+        """The factorisation for ``J``'s pattern (:meth:`factor`): a :class:`Condensation`, a :class:`Band` or a
+        SuperLU column ordering."""
+        band = band_of(J)
+        if not band.narrow:
+            return self._least_fill_ordering(J)
+        blocks = getattr(problem, "interval_blocks", None)
+        condensation = None if blocks is None else condensation_of(J, blocks)
+        return condensation if condensation is not None and condensation.worthwhile else band
 
     def linearise(self, problem, x, p) -> tuple:
         """(R, LU factors of the Jacobian) at (x, p): the Jacobian's nonzeros factored by :meth:`factor`'s
-        method, without a scipy matrix where it is the band LU (building one costs more than the factors'
-        solve).  Evaluation errors propagate; a singular Jacobian raises :class:`SingularMatrixError`."""
+        method, without a scipy matrix where it is the band LU or the condensation (building one costs more
+        than the factors' solve).  Evaluation errors propagate; a singular Jacobian raises
+        :class:`SingularMatrixError`."""
         method = self._methods.get(problem)
-        if isinstance(method, Band) and hasattr(problem, "residual_and_jacobian_values"):
-            r, values = problem.residual_and_jacobian_values(x, p)  # the pattern the band was kept for
-            return r, BandedLU(values, method)
+        if isinstance(method, (Band, Condensation)) and hasattr(problem, "residual_and_jacobian_values"):
+            r, values = problem.residual_and_jacobian_values(x, p)  # the pattern the method was kept for
+            return r, _factors(values, method)
         r, J = problem.residual_and_jacobian(x, p)
         return r, self.factor(problem, J)
 
