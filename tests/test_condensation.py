@@ -114,3 +114,10 @@ def test_the_solver_condenses_large_blocks_and_falls_back_to_the_band_lu_on_a_si
                                atol=1e-13 * np.linalg.cond(singular.toarray()))
     small, small_blocks = collocation_like(10, 3, 2, 1, 2, 9, density=1.0)  # a few flops: the band LU
     assert isinstance(NewtonSolver(1e-10, 5).factor(Collocation(small_blocks), small), BandedLU)
+
+
+def test_the_band_lu_takes_band_storage_of_its_size_only():
+    J, blocks = collocation_like(10, 3, 2, 1, 2, 9, density=1.0)
+    band = condensation_of(J, blocks).band
+    with pytest.raises(ValueError, match="band storage"):
+        BandedLU(None, band, storage=np.zeros(band.rows * band.n - 1))

@@ -1,4 +1,5 @@
-"""LU factors of Newton's sparse Jacobians: LAPACK's banded LU where the pattern is a narrow band, else SuperLU.
+"""LU factors of Newton's sparse Jacobians: LAPACK's banded LU where the pattern is a narrow band, the static
+condensation of a collocation Jacobian's interval blocks where that saves enough of a solve's work, else SuperLU.
 
 A collocation Jacobian in the order of its unknowns (interval by interval, :class:`CollocationProblem`) is banded:
 each interval's rows touch only its own unknowns and the next node's, the ends' rows only the first and last
@@ -8,9 +9,24 @@ meshes of the benchmarks, factor / solve, isotropic (546 unknowns, lower/upper b
 against SuperLU's 273 / 31; anisotropic (2 864, 84/66) 4.5 / 0.25 ms against 11.9 / 0.33.  A matrix whose band
 is not narrow (:data:`BAND_FRACTION`) gets SuperLU in the column ordering of least fill.
 
+The band holds each interval's whole block, so a band solve touches (2·kl + ku)·n entries: for the anisotropic
+model 5.4 MB, more than the cache.  The static condensation (:class:`Condensation`, as in COLNEW's
+almost-block-diagonal solver) eliminates each interval's collocation-point unknowns through its own collocation
+rows — B_i, the (m × m) block of those rows on those unknowns, inverted for all intervals in one LAPACK call —
+and leaves the continuity rows as a system in the mesh nodes alone (band about two nodes wide), factored by
+the band LU; a solve is three batched block products and that small band solve.  Anisotropic 32×5 (m = 75
+unknowns an interval, 14 node states): solve 82–101 µs against the band LU's 166–213 (same window), factor
+3.6–4.6 ms against 3.4–3.7 ms.  Its backward error is larger (the explicit inverses: ‖J x − b‖ 4–11× the band
+LU's, measured with random right-hand sides; Newton's next residual is evaluated, not inferred, so this only
+moves where the steps end inside the tolerance: the anisotropic θ sweep's summaries agree within 1.4e-12).  It
+is chosen by flop counts (:attr:`Condensation.worthwhile`), never by timing, so the round-off of a result does
+not depend on the machine's load: the anisotropic Jacobians are condensed, the isotropic ones (a solve of 49 k
+flops, mostly call overhead) are not.  A Jacobian with a singular interval block gets the band LU.
+
 :func:`band_of` finds the band once per pattern; :class:`BandedLU` factors a matrix of that pattern (its
-nonzeros scattered into LAPACK's band storage by precomputed positions) and solves with it.  A singular
-matrix raises :class:`SingularMatrixError` (a RuntimeError, as SuperLU raises).
+nonzeros scattered into LAPACK's band storage by precomputed positions) and solves with it;
+:func:`condensation_of` and :class:`CondensedLU` likewise for the condensation.  A singular matrix raises
+:class:`SingularMatrixError` (a RuntimeError, as SuperLU raises).
 """
 from __future__ import annotations
 
@@ -75,21 +91,16 @@ class BandedLU:
     pattern ``band`` was found from (:meth:`Band.fits`), are ``values``; ``solve(b)`` as SuperLU's factors offer
     it.  :class:`SingularMatrixError` if the matrix is singular."""
 
-    def __init__(self, values: np.ndarray, band: Band):
-        if len(values) != len(band.positions):
-            raise ValueError(f"BandedLU: {len(values)} nonzeros for a pattern of {len(band.positions)}")
-        storage = np.zeros(band.rows * band.n)
-        storage[band.positions] = values  # the CSC nonzeros, in the pattern the band was found from
-        self._factor(storage, band)
-
-    @classmethod
-    def from_storage(cls, storage: np.ndarray, band: Band) -> "BandedLU":
-        """The factors of the matrix already in LAPACK's band storage of ``band`` (flat, column-major; overwritten)."""
-        lu = cls.__new__(cls)
-        lu._factor(storage, band)
-        return lu
-
-    def _factor(self, storage: np.ndarray, band: Band) -> None:
+    def __init__(self, values: np.ndarray | None, band: Band, storage: np.ndarray | None = None):
+        """``storage``: instead of ``values``, the matrix already in LAPACK's band storage of ``band`` (flat,
+        column-major; overwritten by the factors)."""
+        if storage is None:
+            if len(values) != len(band.positions):
+                raise ValueError(f"BandedLU: {len(values)} nonzeros for a pattern of {len(band.positions)}")
+            storage = np.zeros(band.rows * band.n)
+            storage[band.positions] = values  # the CSC nonzeros, in the pattern the band was found from
+        elif storage.size != band.rows * band.n:
+            raise ValueError(f"BandedLU: band storage of {storage.size} entries for {band.rows}×{band.n}")
         self.band = band
         self._lu, self._pivots, info = lapack.dgbtrf(storage.reshape((band.rows, band.n), order="F"), band.kl,
                                                      band.ku, overwrite_ab=1)
@@ -299,7 +310,7 @@ class CondensedLU:
         storage[c.direct_positions] = buffer[sizes[-1]:]
         storage[c.s_positions] = P.ravel()
         self.condensation = c
-        self._kept = BandedLU.from_storage(storage, c.band)
+        self._kept = BandedLU(None, c.band, storage=storage)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """x with J x = b (b a vector)."""

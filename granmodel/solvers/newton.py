@@ -3,8 +3,9 @@
 ``solve_newton`` first tries a fast full-step method for warm starts — CasADi's compiled
 'fast_newton' (sparse QR), or, for problems whose ``fast_method`` is "chord", a chord
 Newton that factors the banded Jacobian once and reuses the factors while the residual contracts (LAPACK's
-band LU, or SuperLU in the column ordering of least fill for a pattern that is not a narrow band, chosen per
-discretisation at its first factorisation: :meth:`NewtonSolver.factor`, :mod:`granmodel.solvers.linear`) —
+band LU, the static condensation of the interval blocks where that saves enough of a solve's work, or SuperLU
+in the column ordering of least fill for a pattern that is not a narrow band, chosen per discretisation at its
+first factorisation: :meth:`NewtonSolver.factor`, :mod:`granmodel.solvers.linear`) —
 and if that does not converge, it falls back to a damped
 Newton with backtracking on ‖R‖∞ that rejects any step producing non-finite
 residuals.  Convergence means ‖R‖∞ <= tolerance, checked here, never assumed.
@@ -24,8 +25,15 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from granmodel.solvers.linear import (Band, BandedLU, Condensation, CondensedLU, SingularMatrixError, band_of,
-                                     condensation_of)
+from granmodel.solvers.linear import (
+    Band,
+    BandedLU,
+    Condensation,
+    CondensedLU,
+    SingularMatrixError,
+    band_of,
+    condensation_of,
+)
 
 CHORD_MAX_ITERATIONS = 30  # a chord solve slower than this is handed to damped Newton
 ORDERINGS = ("NATURAL", "COLAMD")  # SuperLU column orderings tried at a discretisation's first factorisation
