@@ -161,6 +161,39 @@ def test_mx_functions_are_compiled_when_their_c_is_small_and_stay_in_the_vm_othe
 
 
 @needs_compiler
+def test_an_mx_graph_is_compiled_whole_or_else_runs_its_parts_native(tmp_path, monkeypatch):
+    """native.whole: an MX graph over an SX sub-function is compiled as one piece (its sub-function generated into
+    the same C), with the VM's values to the bit; where its C is too large it is the graph built for the mode —
+    in the VM, calling the sub-function's own native code — and in mode 'never' the VM graph, same values."""
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))
+    y = ca.SX.sym("y", 2)
+    point = ca.Function("point_whole", [y], [ca.vertcat(ca.exp(y[0]) * y[1], ca.sqrt(y[0] * y[0] + 1.0))])
+    matrix = ca.DM(np.arange(24.0).reshape(12, 2) / 7.0)
+    built = []
+
+    def build(mode, name="graph_whole"):
+        X = ca.MX.sym("X", 2)
+        values = native.compiled(point, mode).map(6)(ca.reshape(ca.mtimes(matrix, X), 2, 6))
+        built.append(mode)
+        return ca.Function(name, [X], [ca.sum2(values), values])
+
+    x = np.array([0.3, -1.2])
+    reference = NumericFunction(build("never"))(x)
+    one_piece = native.whole(build, "always")
+    assert built[-1] == "never" and not one_piece.is_a("MXFunction")  # the VM graph went to the compiler
+    for got, expected in zip(NumericFunction(one_piece)(x), reference):
+        np.testing.assert_array_equal(got, expected)
+    monkeypatch.setattr(native, "MAX_MX_SOURCE_BYTES", 100)  # (a graph not compiled before in this process)
+    built.clear()
+    parts = native.whole(lambda mode: build(mode, "graph_too_large"), "auto")
+    assert built == ["never", "auto"] and parts.is_a("MXFunction")
+    for got, expected in zip(NumericFunction(parts)(x), reference):
+        np.testing.assert_array_equal(got, expected)
+    built.clear()
+    assert native.whole(build, "never").is_a("MXFunction") and built == ["never"]
+
+
+@needs_compiler
 def test_cc_with_arguments(tmp_path, monkeypatch):
     """$CC is split as a shell would ('ccache gcc', 'gcc -m64')."""
     monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path))

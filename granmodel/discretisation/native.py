@@ -217,6 +217,21 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
         return loaded
 
 
+def whole(build, current: str) -> ca.Function:
+    """The MX function ``build(mode)`` as one piece of native code where mode ``current`` allows and its C is small
+    enough (:func:`compiled`, :data:`MAX_MX_SOURCE_BYTES`): built on its sub-functions' VM forms (``build("never")``),
+    which the code generator writes into the same C file, so that the MX graph's own operations (products
+    with the interpolation matrices, sums, indexing) run compiled too; else ``build(current)``, the graph in
+    CasADi's VM calling each sub-function's own native code.  A graph that holds a mesh is compiled once per
+    mesh (the isotropic summary's first pass and packing: 108 → 70 µs a first pass on 32×5)."""
+    if current != "never":
+        graph = build("never")
+        found = compiled(graph, current)
+        if found is not graph:
+            return found
+    return build(current)
+
+
 class PerMode:
     """A value built once per mode by ``build(mode)`` — e.g. an MX function calling :func:`compiled` functions,
     which differ between the modes — and returned for the current mode by calling this."""

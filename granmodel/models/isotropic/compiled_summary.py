@@ -163,6 +163,11 @@ class IsotropicCompiledSummary:
         self._first_pass = native.PerMode(self._build_first_pass)
 
     def _build_first_pass(self, current: str) -> NumericFunction:
+        """:meth:`_first_pass_graph` as one piece of native code where mode ``current`` allows
+        (:func:`granmodel.discretisation.native.whole`)."""
+        return NumericFunction(native.whole(self._first_pass_graph, current))
+
+    def _first_pass_graph(self, current: str) -> ca.Function:
         """One MX function of (X, p) calling the point functions (native code where the mode allows, mapped
         over their points) on what they take — at the collocation points the unknowns by index; at the scan's
         mesh nodes, the partial interval's Gauss nodes, the top (and below degree 5 the whole intervals' Gauss
@@ -218,7 +223,7 @@ class IsotropicCompiledSummary:
         scalars = {"beta": beta, "w0": w0, "q0": nodes[FIELD["q"], 0], "nu0": nodes[FIELD["nu"], 0], "w_top": w_top,
                    "h_top": h_top, "u_t": u[0], "u_tau": u[1]}
         outputs = [on_scan("slope", "slope"), on_scan("nu", "nu"), z_nodes, ca.vertcat(*[scalars[k] for k in PASS_SCALARS])]
-        return NumericFunction(ca.Function("iso_summary_points", [X, p], outputs, ["X", "p"], list(PASS_OUTPUTS)))
+        return ca.Function("iso_summary_points", [X, p], outputs, ["X", "p"], list(PASS_OUTPUTS))
 
     def __call__(self, X: np.ndarray, p, fallback) -> dict:
         """The summary of X (parameters p); ``fallback()`` gives the evaluator's summary where the peak

@@ -311,7 +311,12 @@ class IsotropicFreeSurface(Model):
         return entry[2]()
 
     def _build_packing(self, fine, coarse, current: str) -> NumericFunction:
-        """:meth:`packing_function`'s function for native-code mode ``current``."""
+        """:meth:`packing_function`'s function for native-code mode ``current``: :meth:`_packing_graph` as one
+        piece of native code where the mode allows (:func:`granmodel.discretisation.native.whole`)."""
+        return NumericFunction(native.whole(partial(self._packing_graph, fine, coarse), current))
+
+    def _packing_graph(self, fine, coarse, current: str) -> ca.Function:
+        """The packing as an MX function calling the λ point function (its native code for mode ``current``)."""
         ns, na = self.states.size, self.algebraics.size
         if "lam" not in self._functions:
             self._functions["lam"] = point_function(self, ("lam",))
@@ -326,7 +331,7 @@ class IsotropicFreeSurface(Model):
         if coarse.n_end_algebraic or sorted(target.tolist()) != list(range(coarse.n_unknowns)):
             raise ValueError("packing_function: the coarse mesh has unknowns other than nodes and collocation values")
         values = ca.vertcat(y[:len(xn) * ns], states, ca.vec(lam))
-        return NumericFunction(ca.Function("pack", [X, m_t, e], [values[np.argsort(target).tolist()]]))
+        return ca.Function("pack", [X, m_t, e], [values[np.argsort(target).tolist()]])
 
     def compiled_summary(self, compiled) -> IsotropicCompiledSummary | None:
         """The evaluator's summary in one pass of compiled code (granmodel.models.isotropic.compiled_summary);
