@@ -35,7 +35,7 @@ import time
 import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property, lru_cache, partial
 
 import casadi as ca
 import numpy as np
@@ -352,12 +352,30 @@ class _Assembly:
             starts, lengths = ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
             shared = [False, False, False, True]  # p once for all intervals
             r_intervals, j_intervals = (ca.vec(v) for v in both.map(N, shared, [False, False])(Z, starts, lengths, p))
-            r_alone = ca.vec(alone.map(N, shared, [False])(Z, starts, lengths, p))
         R = in_row_order(r_ends, r_intervals)
         values = ca.vertcat(j_ends, j_intervals)[self.order.tolist()]
-        R_alone = in_row_order(ends_alone(z_ends, p), r_alone)  # without the Jacobian's work
-        return (NumericFunction(ca.Function("residual_values", [X, p], [R_alone])),
-                NumericFunction(ca.Function("jacobian_values", [X, p], [R, values])), not in_vm)
+        jacobian = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
+        if in_vm:
+            R_alone = in_row_order(ends_alone(z_ends, p), r_alone)  # without the Jacobian's work
+            return NumericFunction(ca.Function("residual_values", [X, p], [R_alone])), jacobian, False
+        # R alone, which every chord step evaluates: compiled whole where the ends' rows are the MX build (the
+        # gathers of X and the row order in the C too: isotropic 32×5, 24 -> 20 µs; a scalar SX build's C would
+        # be too large), else the graph calling the native pieces
+        build = partial(self._residual_graph, model, mesh, in_row_order)
+        whole = self.ends.residual.is_a("MXFunction")
+        return NumericFunction(native.whole(build, current) if whole else build(current)), jacobian, True
+
+    def _residual_graph(self, model, mesh, in_row_order, current: str) -> ca.Function:
+        """R alone as an MX function of (X, p): the ends' rows and the interval's rows mapped over the intervals,
+        each as its code for mode ``current`` runs it (:meth:`_ends_code`, :func:`native.compiled`)."""
+        X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
+        N, width = self.interval_columns.shape
+        Z = ca.reshape(X[self.interval_columns.ravel().tolist()], width, N)  # column i: interval i's unknowns
+        starts, lengths = ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
+        alone = native.compiled(self.interval.residual, current)
+        r = ca.vec(alone.map(N, [False, False, False, True], [False])(Z, starts, lengths, p))
+        ends = self._ends_code(self.ends.residual, current)
+        return ca.Function("residual_values", [X, p], [in_row_order(ends(X[self.end_columns.tolist()], p), r)])
 
 
 class CollocationProblem:
