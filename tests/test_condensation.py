@@ -121,3 +121,25 @@ def test_the_band_lu_takes_band_storage_of_its_size_only():
     band = condensation_of(J, blocks).band
     with pytest.raises(ValueError, match="band storage"):
         BandedLU(None, band, storage=np.zeros(band.rows * band.n - 1))
+
+
+def test_the_choice_for_a_discretisations_own_pattern_is_made_once_for_every_solver(monkeypatch):
+    """A sweep makes a solver per run: the condensation of a pattern (a function of the pattern alone) is found
+    at the first factorisation of a discretisation that declares its pattern, and every later solver reuses it."""
+    import granmodel.solvers.newton as newton
+
+    J, blocks = collocation_like(12, 60, 10, 1, 6, 5, density=0.9)
+
+    class Declared(Collocation):
+        jacobian_structure = (J.indices, J.indptr, J.shape)
+
+    owner, calls = Declared(blocks), []
+    real = newton.condensation_of
+    monkeypatch.setattr(newton, "condensation_of", lambda *a: calls.append(1) or real(*a))
+    b = np.linspace(-1.0, 1.0, J.shape[0])
+    first = NewtonSolver(1e-10, 5).factor(owner, J).solve(b)
+    second = NewtonSolver(1e-10, 5).factor(owner, J).solve(b)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(first, second)
+    NewtonSolver(1e-10, 5).factor(Collocation(blocks), J)  # no declared pattern: found again
+    assert len(calls) == 2

@@ -78,6 +78,9 @@ def _is_own_pattern(problem, J) -> bool:
     return J.shape == tuple(shape) and np.array_equal(J.indptr, colind) and np.array_equal(J.indices, row)
 
 
+_CHOSEN = weakref.WeakKeyDictionary()  # discretisation -> the factorisation of its own pattern (NewtonSolver._method_for)
+
+
 def _factors(values: np.ndarray, method):
     """The factors of the matrix with nonzeros ``values`` in ``method``'s pattern: the band LU of a :class:`Band`; of
     a :class:`Condensation`, the condensed LU, or the band LU of the whole pattern where an interval block is
@@ -141,13 +144,23 @@ class NewtonSolver:
 
     def _method_for(self, problem, J):
         """The factorisation for ``J``'s pattern (:meth:`factor`): a :class:`Condensation`, a :class:`Band` or a
-        SuperLU column ordering."""
+        SuperLU column ordering.  A function of the pattern alone, so for the problem's own pattern it is found
+        once per discretisation and shared by every solver (a sweep makes a solver per run; finding the
+        condensation of a pattern takes ~1.6 ms)."""
+        own = getattr(problem, "jacobian_structure", None) is not None and _is_own_pattern(problem, J)
+        found = _CHOSEN.get(problem) if own else None
+        if found is not None and (not isinstance(found, (Band, Condensation)) or found.fits(J)):
+            return found
         band = band_of(J)
         if not band.narrow:
-            return self._least_fill_ordering(J)
-        blocks = getattr(problem, "interval_blocks", None)
-        condensation = None if blocks is None else condensation_of(J, blocks)
-        return condensation if condensation is not None and condensation.worthwhile else band
+            method = self._least_fill_ordering(J)
+        else:
+            blocks = getattr(problem, "interval_blocks", None)
+            condensation = None if blocks is None else condensation_of(J, blocks)
+            method = condensation if condensation is not None and condensation.worthwhile else band
+        if own:
+            _CHOSEN[problem] = method
+        return method
 
     def linearise(self, problem, x, p) -> tuple:
         """(R, LU factors of the Jacobian) at (x, p): the Jacobian's nonzeros factored by :meth:`factor`'s
