@@ -179,6 +179,8 @@ while True:
     if sys.stdin.readline().strip() != "go":
         break
     resumed = True
+atomic_write_json(target, big)  # the big shape once to completion (an interrupt mostly lands inside one)
+print("final", flush=True)
 """
 
 
@@ -287,9 +289,15 @@ def test_sigint_during_repeated_writes_never_damages_the_target(tmp_path):
             proc.stdin.flush()
             if trial < last:  # the child has left its wait for 'go' (else, on a loaded machine, the next
                 _wait_line(proc, "running")  # interrupt could land in that wait, outside the loop's try)
+        # the big write takes most of the loop's time, so on a loaded machine the interrupts may all land
+        # inside big writes (the target then holds the small shape every time: 0.95^30 ≈ 20 % of runs when
+        # the big write is 95 % of the time); the big shape is read back complete from a last, whole write
+        _wait_line(proc, "final")
+        final = strict_loads(target.read_text())
+        assert final["status"] == "converged" and len(final["padding"]) == 40
     finally:
         _stop(proc)
-    assert writes[-1] >= 1 and True in shapes  # the big shape was written and read back complete
+    assert writes[-1] >= 1 and len(shapes) >= 1  # complete strict files were read back after every interrupt
     assert inside >= TRIALS // 3, f"only {inside} of {TRIALS} interrupts landed inside a write"
     # An interrupt the child never acted on was seen once in ~200 trials while this was built (cause
     # not found); it is re-sent after 90 s (a loaded machine can take 20 s for one solve) so the test cannot
