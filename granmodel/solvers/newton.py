@@ -108,7 +108,7 @@ def _residual(problem, x, p) -> np.ndarray:
 
 def _norm(r: np.ndarray) -> float:
     """‖r‖∞, or inf if any entry is not finite (the max propagates a NaN: one pass over r, not three)."""
-    norm = float(np.max(np.abs(r)))
+    norm = float(np.abs(r).max())
     return norm if np.isfinite(norm) else np.inf
 
 

@@ -65,7 +65,7 @@ class AnisotropicOutputs(Outputs):
         P = model.parameters.unpack(np.asarray(p, float).ravel())
         self.cos_phi, self.sin_phi = float(P["cos_phi"]), float(P["sin_phi"])
         self._lp = np.array([float(P[n]) for n in model.LOCAL.names])  # model.local_parameters, numerically
-        self._ends = model.end_algebraics.unpack(compiled.unpack(X)["end_algebraic"])["logit_nu"]
+        self._ends = model.end_algebraics.unpack(np.asarray(X, float)[compiled.positions["end_algebraic"]])["logit_nu"]
         self.zeta_top = float(compiled.mesh[-1])
 
     @cached_property

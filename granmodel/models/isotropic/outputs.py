@@ -95,7 +95,7 @@ class IsotropicOutputs(Outputs):
 
     def __init__(self, model, compiled, X, p, setup):
         super().__init__(model, compiled, X, p, setup)
-        w0 = float(model.from_states(compiled.unpack(X)["nodes"][0])[0])
+        w0 = float(model.from_states(np.asarray(X, float)[compiled.positions["nodes"][0]])[0])  # node 0's states
         self.base = model.base_values(w0, p)
 
     @property
