@@ -20,12 +20,37 @@ BUILTIN_BOUNDARIES = ["flat", "square", "skew"]
 
 
 @pytest.mark.parametrize("name", ["isotropic", "anisotropic", pytest.param("dense", marks=pytest.mark.xfail(
-    strict=True, reason="finding: the dense-limit closure's solved beds do not converge for some ordinary draws "
-    "(e.g. square Δ ≈ 0, r ≈ 1, e = .85, e_w = .75, E = 8, θ ≈ 0, any m_t; and m_t <= 1 beds), while the "
-    "anisotropic closure solves them"))])
+    strict=False, reason="finding (DENSE_FINDING below, tested strictly there): the dense-limit closure's solved "
+    "beds do not converge for some ordinary draws (e.g. square Δ ≈ 0, r ≈ 1, e = .85, e_w = .75, E = 8, θ ≈ 0, "
+    "any m_t; and m_t <= 1 beds), while the anisotropic closure solves them.  Not strict: whether the check "
+    "draws such a bed depends on the modules loaded before it (Hypothesis 6.131+ mixes numeric constants "
+    "harvested from the loaded local modules into its draws, so the same seed draws other beds after, e.g., "
+    "an isotropic model import)"))])
 def test_builtin_closures_pass(name):
     report = check_closure(name, examples=budget("unit"), solve_examples=budget("solved" if name == "isotropic" else "cold"))
     assert report.passed, str(report)
+
+
+# a bed check_closure("dense") draws and fails on (seed 0, in a fresh process): square array Δ_t ≈ 0
+DENSE_FINDING = {
+    "particles": {"restitution": 0.7732823371451384},
+    "boundary": {"kind": "square", "restitution": 0.6459910308750066, "size_ratio": 0.6600473245874199,
+                 "spacing_t": 8.437590315208219e-288},
+    "vibration": {"energy": 16.0, "theta_deg": 10.786799686806095, "phi_deg": 1.1754943508222875e-38,
+                  "phase_nt_deg": 129.75147670225903},
+    "bed": {"mass_holdup": 9.129271685881756, "gravity_m_s2": 936.7156467124764},
+    "solver": {"error_estimate": False},
+}
+
+
+def test_the_anisotropic_closure_solves_the_dense_findings_bed():
+    assert solve(Problem.model_validate({**DENSE_FINDING, "closure": {"name": "anisotropic"}})).converged
+
+
+@pytest.mark.xfail(strict=True, reason="finding: the dense-limit closure does not converge on DENSE_FINDING's bed "
+                   "(direct solve: line search without descent; m_t continuation cannot start at m_t = 1)")
+def test_the_dense_closure_solves_the_dense_findings_bed():
+    assert solve(Problem.model_validate({**DENSE_FINDING, "closure": {"name": "dense"}})).converged
 
 
 @pytest.mark.parametrize("name", BUILTIN_BOUNDARIES)

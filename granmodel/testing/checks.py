@@ -82,6 +82,12 @@ class Report:
 def run_property(name: str, strategy, check, examples: int, random_seed: int, shrink: bool = True) -> PropertyResult:
     """Run ``check`` on ``examples`` draws of ``strategy``.
 
+    ``random_seed`` fixes Hypothesis's random stream, but not the draws alone: Hypothesis (6.131 on) mixes
+    numeric constants harvested from the source of the local modules already imported into its draws, so the
+    same seed can draw other inputs in a process that has imported other modules (measured: the third draw
+    of ``strategies.problems("dense")`` changed after importing the isotropic model).  A counterexample is
+    reported in full, so a failure is reproduced by solving it, not by the seed.
+
     A failure reports the counterexample: Hypothesis replays the shrunk (minimal)
     failing input last, so the last input that failed is the one shown.  ``shrink=False``
     reports the first failing input instead (for checks that solve problems, where
