@@ -45,6 +45,7 @@ from granmodel.discretisation.meshes import interval_index
 from granmodel.memo import recall
 from granmodel.solvers.linear import IntervalBlocks
 
+SHARED_P = [False, False, False, True]  # an interval function mapped over the intervals: p given once for all
 CACHED_MIN_POINTS = 64  # interpolant: point sets of at least this many points go through cached sparse
 #                         interpolation matrices; smaller ones are evaluated directly
 CACHED_POINT_SETS = 16  # interpolation matrices kept per build (the most recently used point sets)
@@ -323,6 +324,13 @@ class _Assembly:
         return (ca.Function("intervals", [Xs, ps], [ca.vertcat(*[r for r, _ in rows]), ca.vertcat(*[j for _, j in rows])]),
                 alone)
 
+    def _mapped_inputs(self, X, mesh) -> tuple:
+        """The interval function's inputs but p for a map over the intervals: Z (column i: interval i's unknowns
+        gathered from X), the intervals' starts and lengths (constants of the graph)."""
+        N, width = self.interval_columns.shape
+        Z = ca.reshape(X[self.interval_columns.ravel().tolist()], width, N)
+        return Z, ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
+
     @staticmethod
     def _ends_code(function: ca.Function, current: str) -> ca.Function:
         """The ends' rows as they run: the MX build (a model's ``vectorised_ends``) as native code where the
@@ -347,11 +355,9 @@ class _Assembly:
             r_intervals, j_intervals = intervals(X, p)
             r_alone = intervals_r(X, p)
         else:
-            N, width = self.interval_columns.shape
-            Z = ca.reshape(X[self.interval_columns.ravel().tolist()], width, N)  # column i: interval i's unknowns
-            starts, lengths = ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
-            shared = [False, False, False, True]  # p once for all intervals
-            r_intervals, j_intervals = (ca.vec(v) for v in both.map(N, shared, [False, False])(Z, starts, lengths, p))
+            N = len(mesh) - 1
+            r_intervals, j_intervals = (ca.vec(v) for v in both.map(N, SHARED_P, [False, False])(
+                *self._mapped_inputs(X, mesh), p))
         R = in_row_order(r_ends, r_intervals)
         values = ca.vertcat(j_ends, j_intervals)[self.order.tolist()]
         jacobian = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
@@ -369,11 +375,8 @@ class _Assembly:
         """R alone as an MX function of (X, p): the ends' rows and the interval's rows mapped over the intervals,
         each as its code for mode ``current`` runs it (:meth:`_ends_code`, :func:`native.compiled`)."""
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
-        N, width = self.interval_columns.shape
-        Z = ca.reshape(X[self.interval_columns.ravel().tolist()], width, N)  # column i: interval i's unknowns
-        starts, lengths = ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
         alone = native.compiled(self.interval.residual, current)
-        r = ca.vec(alone.map(N, [False, False, False, True], [False])(Z, starts, lengths, p))
+        r = ca.vec(alone.map(len(mesh) - 1, SHARED_P, [False])(*self._mapped_inputs(X, mesh), p))
         ends = self._ends_code(self.ends.residual, current)
         return ca.Function("residual_values", [X, p], [in_row_order(ends(X[self.end_columns.tolist()], p), r)])
 

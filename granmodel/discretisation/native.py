@@ -4,8 +4,9 @@ CasADi evaluates an SX function in its virtual machine, one instruction at a tim
 generated as C (``casadi.CodeGenerator``) and compiled by the machine's C compiler runs 3–15× faster for
 the functions here (one collocation interval's rows and Jacobian; the summary's point functions).  These do
 not depend on the mesh — they are mapped over the intervals or points by CasADi — so one compilation serves
-every mesh, refinement and parameter value; two small graphs of one mesh (the isotropic summary's first pass,
-the packing onto the half mesh) are compiled whole, once per mesh (:func:`whole`).  Libraries are kept on disk:
+every mesh, refinement and parameter value; three small graphs of one mesh (the isotropic summary's first
+pass, the packing onto the half mesh, Newton's residual) are compiled whole, once per mesh (:func:`whole`).
+Libraries are kept on disk:
 
 * the key is a SHA-256 of the function's serialisation, CasADi's version, the compiler flags and the
   platform (OS and machine: a cache directory shared by the nodes of a cluster may hold libraries of

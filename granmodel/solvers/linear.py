@@ -149,8 +149,8 @@ class Condensation:
     rows' own (``direct``); ``kept`` the unknowns kept (X order), ``kept_rows`` the rows kept (row order);
     ``band`` the condensed pattern's band, ``s_positions`` the flat band-storage positions of S (N, k, 2k) and
     ``direct_positions`` those of the direct entries; ``link_in_kept`` (N, k) where the continuity rows sit among
-    the kept rows, ``pair_in_kept`` (N, 2k) where each interval's two nodes sit among the kept unknowns and
-    ``first_in_kept`` (N, k) its first node."""
+    the kept rows and ``first_in_kept`` (N, k) where each interval's first node sits among the kept unknowns;
+    ``full_band`` the whole pattern's band (its pattern is the one this condensation was made for)."""
 
     n: int
     blocks: IntervalBlocks
@@ -161,10 +161,7 @@ class Condensation:
     s_positions: np.ndarray
     direct_positions: np.ndarray
     link_in_kept: np.ndarray
-    pair_in_kept: np.ndarray
     first_in_kept: np.ndarray
-    indptr: np.ndarray
-    indices: np.ndarray
     full_band: Band  # the band of the whole pattern: the band LU's, for a Jacobian whose blocks are singular
 
     @property
@@ -174,9 +171,13 @@ class Condensation:
         return N, m, self.blocks.nodes.shape[1]
 
     def fits(self, J: sp.csc_matrix) -> bool:
-        """Whether ``J`` has the pattern this condensation was made for (as :meth:`Band.fits`)."""
-        return J.shape == (self.n, self.n) and (J.indices is self.indices or (
-            np.array_equal(J.indptr, self.indptr) and np.array_equal(J.indices, self.indices)))
+        """Whether ``J`` has the pattern this condensation was made for (that of :attr:`full_band`)."""
+        return self.full_band.fits(J)
+
+    @property
+    def offsets(self) -> np.ndarray:
+        """Where A, B, P, Q and the direct entries start in the buffer of :attr:`positions` (:func:`_block_offsets`)."""
+        return _block_offsets(*self.shape)
 
     def solve_flops(self) -> int:
         """Multiply–adds ×2 of one condensed solve: the interval blocks' products and the condensed band's solve."""
@@ -192,11 +193,16 @@ class Condensation:
         return full >= CONDENSE_MIN_FLOPS and full >= CONDENSE_GAIN * self.solve_flops()
 
 
-def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks) -> Condensation | None:
+def _block_offsets(N: int, m: int, k: int) -> np.ndarray:
+    """The starts of A (N, m, k), B (N, m, m), P (N, k, 2k), Q (N, k, m) and the direct entries in one buffer."""
+    return np.cumsum([0, N * m * k, N * m * m, N * k * 2 * k, N * k * m])
+
+
+def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks, band: Band | None = None) -> Condensation | None:
     """The static condensation of ``J``'s pattern (CSC, canonical) with interval blocks ``blocks``, or None if the
     pattern does not have that structure (a collocation row touching an unknown other than its interval's
     interior and first node, a continuity row one other than those and the next node, or an interior unknown
-    in another interval's or an end's row)."""
+    in another interval's or an end's row).  ``band``: ``band_of(J)`` if the caller has it."""
     J = sp.csc_matrix(J)
     n = J.shape[0]
     interior, local_rows, link_rows, nodes = (np.asarray(a, np.intp) for a in (
@@ -230,9 +236,7 @@ def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks) -> Condensation | No
     pair_end[nodes[1:]] = np.arange(N)[:, None]
     node_place = np.full(n, -1)
     node_place[nodes] = np.arange(k)[None, :]
-    sizes = {"A": N * m * k, "B": N * m * m, "P": N * k * 2 * k, "Q": N * k * m}
-    offsets = dict(zip(sizes, np.cumsum([0] + list(sizes.values()))[:-1]))
-    direct_start = sum(sizes.values())
+    offsets = dict(zip(("A", "B", "P", "Q", "direct"), _block_offsets(N, m, k)))
     positions = np.full(len(rows), -1, np.intp)
     ri, rk, rp = row_interval[rows], row_kind[rows], row_place[rows]
     ci = interval_of_col[cols]
@@ -260,7 +264,7 @@ def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks) -> Condensation | No
     sel = link & inner
     positions[sel] = offsets["Q"] + (ri[sel] * k + rp[sel]) * m + place_in_interior[cols[sel]]
     direct = ~in_block
-    positions[direct] = direct_start + np.arange(int(np.sum(direct)))
+    positions[direct] = offsets["direct"] + np.arange(int(np.sum(direct)))
     # the condensed pattern: the ends' rows as they are, each continuity row dense on its interval's two nodes
     pair_in_kept = kept_place[np.hstack([nodes[:-1], nodes[1:]])]  # (N, 2k)
     link_in_kept = kept_row_place[link_rows]  # (N, k)
@@ -270,16 +274,15 @@ def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks) -> Condensation | No
     nc = len(kept)
     pattern = sp.csc_matrix((np.ones(len(s_rows) + len(d_rows)), (np.concatenate([s_rows, d_rows]),
                                                                   np.concatenate([s_cols, d_cols]))), shape=(nc, nc))
-    band = band_of(pattern)
-    width = band.rows
+    kept_band = band_of(pattern)
+    width = kept_band.rows
 
     def flat(r, c):
-        return (band.kl + band.ku + r - c + c * width).astype(np.intp)
+        return (kept_band.kl + kept_band.ku + r - c + c * width).astype(np.intp)
 
-    return Condensation(n, IntervalBlocks(interior, local_rows, link_rows, nodes), positions, kept, kept_rows, band,
-                        flat(s_rows, s_cols), flat(d_rows, d_cols), link_in_kept, pair_in_kept,
-                        np.ascontiguousarray(pair_in_kept[:, :k]), J.indptr, J.indices,
-                        band_of(J))
+    return Condensation(n, IntervalBlocks(interior, local_rows, link_rows, nodes), positions, kept, kept_rows,
+                        kept_band, flat(s_rows, s_cols), flat(d_rows, d_cols), link_in_kept,
+                        np.ascontiguousarray(pair_in_kept[:, :k]), band_of(J) if band is None else band)
 
 
 class CondensedLU:
@@ -293,7 +296,7 @@ class CondensedLU:
         if len(values) != len(c.positions):
             raise ValueError(f"CondensedLU: {len(values)} nonzeros for a pattern of {len(c.positions)}")
         N, m, k = c.shape
-        sizes = np.cumsum([0, N * m * k, N * m * m, N * k * 2 * k, N * k * m])
+        sizes = c.offsets
         buffer = np.zeros(sizes[-1] + len(c.direct_positions))
         buffer[c.positions] = values
         A, B, P, Q = (buffer[sizes[j]:sizes[j + 1]] for j in range(4))

@@ -156,7 +156,7 @@ class NewtonSolver:
             method = self._least_fill_ordering(J)
         else:
             blocks = getattr(problem, "interval_blocks", None)
-            condensation = None if blocks is None else condensation_of(J, blocks)
+            condensation = None if blocks is None else condensation_of(J, blocks, band)
             method = condensation if condensation is not None and condensation.worthwhile else band
         if own:
             _CHOSEN[problem] = method
