@@ -275,8 +275,10 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
     return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
 
 
-PREDICTOR_POINTS = 3  # the predictor's polynomial goes through up to this many last points: quadratic (the
-#                      secant through two: 15 % more residual evaluations on the isotropic θ sweep, 7 % anisotropic)
+PREDICTOR_POINTS = 5  # the predictor's polynomial goes through up to this many last points: a quartic.  Residual
+#   evaluations on the isotropic sweeps (θ 50 and 10 points, m_t 40, E 30), for 3 / 4 / 5 / 6 / 7 points:
+#   366/348/330/318/317, 103/99/96/94/94, 383/368/355/341/339, 276/260/252/249/258; the anisotropic θ sweep's
+#   fine-mesh Newton steps a point 5.07 → 4.41 (3 → 5); the secant (2) needs 15 % more than the quadratic
 
 
 @dataclass(frozen=True)
@@ -308,7 +310,7 @@ class Chain:
 def prediction(value, chain: Chain) -> Discrete | None:
     """The unknowns at ``value`` extrapolated from the chain's last converged points (natural-parameter
     continuation's predictor): the Lagrange polynomial through those of the most recent point's model,
-    build structure and mesh — up to :data:`PREDICTOR_POINTS` (a quadratic; two: the secant) — or None: fewer
+    build structure and mesh — up to :data:`PREDICTOR_POINTS` (a quartic; two: the secant) — or None: fewer
     than two, a value that is not a number, or two points at one value.  Where those points' error estimates
     share a half mesh, the half-mesh offsets (:class:`~granmodel.solution.HalfMesh`) are extrapolated by the
     same polynomial: the start of the point's own half-mesh Newton.  Only a first guess: the solve judges
