@@ -345,11 +345,15 @@ class _Assembly:
         interval compiled) or the inlined SX graph."""
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
         z_ends = X[self.end_columns.tolist()]
-        ends_both, ends_alone = (self._ends_code(f, current) for f in (self.ends.function, self.ends.residual))
-        r_ends, j_ends = ends_both(z_ends, p)
+        r_ends, j_ends = self._ends_code(self.ends.function, current)(z_ends, p)
         both = native.compiled(self.interval.function, current)
-        alone = native.compiled(self.interval.residual, current)
-        in_vm = both is self.interval.function or alone is self.interval.residual
+        # R alone, which every chord step evaluates, is compiled whole where the ends' rows are the MX build (the
+        # gathers of X and the row order in the C too: isotropic 32×5, 24 -> 20 µs; a scalar SX build's C would
+        # be too large); its pieces' own native code (the interval's and the ends' rows alone, 0.2 and 0.4 s of
+        # gcc) is then not needed and not compiled (native.whole builds the graph on their VM forms)
+        whole = self.ends.residual.is_a("MXFunction") and both is not self.interval.function
+        in_vm = both is self.interval.function or (
+            not whole and native.compiled(self.interval.residual, current) is self.interval.residual)
         if in_vm:  # the VM: the inlined graph
             intervals, intervals_r = self.inlined(mesh)
             r_intervals, j_intervals = intervals(X, p)
@@ -362,13 +366,9 @@ class _Assembly:
         values = ca.vertcat(j_ends, j_intervals)[self.order.tolist()]
         jacobian = NumericFunction(ca.Function("jacobian_values", [X, p], [R, values]))
         if in_vm:
-            R_alone = in_row_order(ends_alone(z_ends, p), r_alone)  # without the Jacobian's work
+            R_alone = in_row_order(self._ends_code(self.ends.residual, current)(z_ends, p), r_alone)  # without the Jacobian's work
             return NumericFunction(ca.Function("residual_values", [X, p], [R_alone])), jacobian, False
-        # R alone, which every chord step evaluates: compiled whole where the ends' rows are the MX build (the
-        # gathers of X and the row order in the C too: isotropic 32×5, 24 -> 20 µs; a scalar SX build's C would
-        # be too large), else the graph calling the native pieces
-        build = partial(self._residual_graph, model, mesh, in_row_order)
-        whole = self.ends.residual.is_a("MXFunction")
+        build = partial(self._residual_graph, model, mesh, in_row_order)  # else the graph calling the native pieces
         return NumericFunction(native.whole(build, current) if whole else build(current)), jacobian, True
 
     def _residual_graph(self, model, mesh, in_row_order, current: str) -> ca.Function:

@@ -18,7 +18,7 @@ estimate).  Here the same quantities at the same points with the same rules:
   (5.6)) — are one call of a mapped SX function per point set (:func:`point_function`);
 * β = z(0.99) and the peak's height by the evaluator's rule (log singularity at x = 1 subtracted);
 * the density peak: the evaluator's bracket (the sign change of dν/dx with the largest ν), then a
-  safeguarded Newton iteration on dν/dx inside it in one SX function of the bracket's interval
+  safeguarded Newton iteration on dν/dx inside it in one function of the bracket's interval
   (:func:`peak_function`), in place of the evaluator's Chebyshev root.  If it has not converged to
   round-off (last step > :data:`PEAK_STEP_TOLERANCE`) the evaluator's summary is used instead.
 
@@ -94,36 +94,44 @@ def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
     """(Y, A, a, b, lo, hi, m_t, e, z_a, h_top) ↦ (x*, ν(x*), z(x*), last Newton step): the root of dν/dx in the
     bracket [lo, hi] ⊂ [a, b] of one mesh interval, by Newton safeguarded by bisection, from the interval's
     state values Y ((d+1)·ns, the interval start and its Legendre points) and λ values A (d·na); z_a is the
-    height at the interval's start, h_top = T(1)."""
+    height at the interval's start, h_top = T(1).
+
+    An MX graph calling two SX functions — one Newton step's dν/dx and its derivative, and the point fields at
+    one point of the interval — :data:`PEAK_NEWTON_STEPS` and len(HEIGHT_RULE) + 1 times: the same operations as
+    the SX functions inlined, but generated as C once each (the inlined SX graph took gcc 2.5–2.9 s, the first
+    solve's longest compilation; this graph ~0.2 s)."""
     ns, na = model.states.size, model.algebraics.size
     Y = ca.SX.sym("Y", ns * (degree + 1))
     A = ca.SX.sym("A", na * degree)
-    a, b, lo, hi, z_a, h_top = (ca.SX.sym(n) for n in ("a", "b", "lo", "hi", "z_a", "h_top"))
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
     m_t, e = ca.SX.sym("m_t"), ca.SX.sym("e")
     point = point_function(model)
     c = ca.SX.sym("c")
+    s = (c - a) / (b - a)
+    ys = sum(ell * Y[k * ns:(k + 1) * ns] for k, ell in enumerate(lagrange_basis(tau, s)))
+    al = sum(ell * A[k * na:(k + 1) * na] for k, ell in enumerate(lagrange_basis(tau[1:], s)))
+    fields = point(ys, al, c, m_t, e)
+    slope = fields[FIELD["slope"]]
+    step = ca.Function("peak_slope", [c, Y, A, a, b, m_t, e], [slope, ca.jacobian(slope, c)])
+    local = ca.Function("peak_point", [c, Y, A, a, b, m_t, e], [fields])
 
-    def local(cc):
-        s = (cc - a) / (b - a)
-        ys = sum(ell * Y[k * ns:(k + 1) * ns] for k, ell in enumerate(lagrange_basis(tau, s)))
-        al = sum(ell * A[k * na:(k + 1) * na] for k, ell in enumerate(lagrange_basis(tau[1:], s)))
-        return point(ys, al, cc, m_t, e)
-
-    slope = local(c)[FIELD["slope"]]
-    step = ca.Function("slope", [c, Y, A, a, b, m_t, e], [slope, ca.jacobian(slope, c)])
+    Ym, Am = ca.MX.sym("Y", Y.numel()), ca.MX.sym("A", A.numel())
+    am, bm, lo, hi, z_a, h_top, m_tm, em = (ca.MX.sym(n) for n in ("a", "b", "lo", "hi", "z_a", "h_top", "m_t", "e"))
     x, last, low, high = 0.5 * (lo + hi), 0.0 * lo, lo, hi
     for _ in range(PEAK_NEWTON_STEPS):
-        s, ds = step(x, Y, A, a, b, m_t, e)
-        low = ca.if_else(s > 0, x, low)  # dν/dx > 0 below the peak
-        high = ca.if_else(s > 0, high, x)
-        trial = x - s / ds
+        sv, ds = step(x, Ym, Am, am, bm, m_tm, em)
+        low = ca.if_else(sv > 0, x, low)  # dν/dx > 0 below the peak
+        high = ca.if_else(sv > 0, high, x)
+        trial = x - sv / ds
         new = ca.if_else(ca.logic_and(trial >= low, trial <= high), trial, 0.5 * (low + high))
         last, x = new - x, new
     g, wgl = HEIGHT_RULE
-    nodes = [a + 0.5 * (x - a) * (gk + 1.0) for gk in g]
-    partial = 0.5 * (x - a) * sum(wk * (local(ck)[FIELD["h"]] - h_top) / (1.0 - ck) for wk, ck in zip(wgl, nodes))
+    nodes = [am + 0.5 * (x - am) * (gk + 1.0) for gk in g]
+    partial = 0.5 * (x - am) * sum(wk * (local(ck, Ym, Am, am, bm, m_tm, em)[FIELD["h"]] - h_top) / (1.0 - ck)
+                                   for wk, ck in zip(wgl, nodes))
     z = z_a + partial - h_top * ca.log(1.0 - x)
-    return ca.Function("iso_peak", [Y, A, a, b, lo, hi, m_t, e, z_a, h_top], [x, local(x)[FIELD["nu"]], z, last])
+    nu = local(x, Ym, Am, am, bm, m_tm, em)[FIELD["nu"]]
+    return ca.Function("iso_peak", [Ym, Am, am, bm, lo, hi, m_tm, em, z_a, h_top], [x, nu, z, last])
 
 
 class IsotropicCompiledSummary:
