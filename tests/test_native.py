@@ -240,6 +240,52 @@ def test_a_compiler_that_does_not_run_falls_back_with_a_warning_and_always_raise
         assert float(NumericFunction(_small_function(3.5), native=True)([0.0, 0.0, 0.0], 1.0)[0][0]) == 4.5
 
 
+@needs_compiler
+def test_prefetch_compiles_functions_at_once_and_each_only_once(tmp_path, monkeypatch):
+    """native.prefetch: the compilations of different functions overlap in time (a compiler that logs its start
+    and end and takes 0.5 s: two functions' runs interleave), one function asked for by two threads at once is
+    compiled once, the later compiled() calls find them loaded; a compiler failure in mode 'always' is raised by
+    the compiled() call that needs the function, not by prefetch."""
+    import threading
+
+    log = tmp_path / "compiler.log"
+    wrapper = tmp_path / "slow-cc"
+    wrapper.write_text(textwrap.dedent(f"""\
+        #!/bin/sh
+        echo "start $$" >> {log}
+        sleep 0.5
+        {native.compiler()[0]} "$@"
+        status=$?
+        echo "end $$" >> {log}
+        exit $status
+        """))
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("CC", str(wrapper))
+    first, second = _small_function(11.5), _small_function(12.5)
+    native.prefetch([first, second], "auto")
+    events = log.read_text().split()[::2]
+    assert events == ["start", "start", "end", "end"], events  # both ran at the same time
+    loaded = native.compiled(first, "auto")
+    assert loaded is not first and float(loaded([0.0, 0.0, 0.0], 1.0)[0][0]) == 12.5
+    assert len(log.read_text().splitlines()) == 4  # no third compilation
+
+    log.unlink()
+    same = _small_function(13.5)
+    threads = [threading.Thread(target=native.compiled, args=(same, "auto")) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert log.read_text().split()[::2] == ["start", "end"]  # three threads, one compilation
+
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    broken = _small_function(14.5)
+    native.prefetch([broken, _small_function(15.5)], "always")  # records the failures, raises nothing
+    with pytest.raises(native.NativeCodeError, match="small"):
+        native.compiled(broken, "always")
+
+
 def test_the_mode_is_checked_and_restored_and_reaches_worker_processes():
     before = native.mode()
     with pytest.raises(ValueError, match="one of auto, always, never"):

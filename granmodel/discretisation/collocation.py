@@ -345,6 +345,12 @@ class _Assembly:
         interval compiled) or the inlined SX graph."""
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
         z_ends = X[self.end_columns.tolist()]
+        build = partial(self._residual_graph, model, mesh, in_row_order)
+        graph = build("never") if self.ends.residual.is_a("MXFunction") and current != "never" else None
+        # their first compilations at once (the longest one's time, not the sum): the interval's rows, the ends'
+        # rows (the MX build), R alone compiled whole
+        ends_mx = [self.ends.function] if self.ends.function.is_a("MXFunction") else []  # (an SX build stays in the VM)
+        native.prefetch([self.interval.function, *ends_mx, *([] if graph is None else [graph])], current)
         r_ends, j_ends = self._ends_code(self.ends.function, current)(z_ends, p)
         both = native.compiled(self.interval.function, current)
         # R alone, which every chord step evaluates, is compiled whole where the ends' rows are the MX build (the
@@ -368,8 +374,8 @@ class _Assembly:
         if in_vm:
             R_alone = in_row_order(self._ends_code(self.ends.residual, current)(z_ends, p), r_alone)  # without the Jacobian's work
             return NumericFunction(ca.Function("residual_values", [X, p], [R_alone])), jacobian, False
-        build = partial(self._residual_graph, model, mesh, in_row_order)  # else the graph calling the native pieces
-        return NumericFunction(native.whole(build, current) if whole else build(current)), jacobian, True
+        # else the graph calling the native pieces
+        return NumericFunction(native.whole(build, current, graph) if whole else build(current)), jacobian, True
 
     def _residual_graph(self, model, mesh, in_row_order, current: str) -> ca.Function:
         """R alone as an MX function of (X, p): the ends' rows and the interval's rows mapped over the intervals,

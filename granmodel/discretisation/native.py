@@ -71,6 +71,7 @@ def _mode_from_environment() -> str:
 _state = {"mode": _mode_from_environment()}
 _loaded: dict = {}  # key -> the loaded Function, or the error text where it failed (mode 'auto')
 _lock = threading.Lock()
+_building: dict = {}  # key -> the lock of the thread loading or compiling it (compiled)
 _keys = weakref.WeakKeyDictionary()  # function -> its key: each function object serialised once (compiled)
 
 
@@ -182,7 +183,8 @@ def eligible(function: ca.Function) -> bool:
 def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
     """``function`` as native code where the mode allows and it is :func:`eligible` (else ``function``
     itself, also in mode 'always'): the same inputs and outputs, loaded from the disk cache or compiled into
-    it on first use."""
+    it on first use.  Thread-safe: one thread loads or compiles a given function while others wait for it;
+    different functions compile at the same time (:func:`prefetch`)."""
     current = mode() if current is None else current
     if current == "never" or not eligible(function):
         return function
@@ -193,41 +195,69 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
         with _lock:
             _keys[function] = k
     with _lock:
-        if k in _loaded:
-            loaded = _loaded[k]
-            if isinstance(loaded, str):  # failed earlier in this process
-                if current == "always":
-                    raise NativeCodeError(loaded)
-                return function
-            return loaded
-        library = cache_directory() / "native" / f"{k}.so"
-        try:
-            loaded = _load(function, library)
-        except (OSError, RuntimeError, subprocess.SubprocessError) as err:
-            message = f"native code for {function.name()}: {err}"
-            _loaded[k] = message
-            if isinstance(err, _TooLarge):  # by design in the VM, in every mode
-                _loaded[k] = function
-                return function
-            if current == "always":
-                raise NativeCodeError(message) from err
-            if not isinstance(err, _NoCompiler):  # no compiler at all is the documented VM case, not a fault
-                warnings.warn(f"granmodel: {function.name()} runs in CasADi's virtual machine: {message}",
-                              RuntimeWarning, stacklevel=2)
+        if k not in _loaded:
+            building = _building.setdefault(k, threading.Lock())
+    if k not in _loaded:
+        with building:  # the compiler runs outside _lock: other functions load and compile meanwhile
+            if k not in _loaded:
+                _loaded[k] = _load_or_reason(function, k, current)
+            with _lock:
+                _building.pop(k, None)
+    loaded = _loaded[k]
+    if isinstance(loaded, str):  # failed in this process
+        if current == "always":
+            raise NativeCodeError(loaded)
+        return function
+    return loaded
+
+
+def _load_or_reason(function: ca.Function, k: str, current: str):
+    """The loaded library of ``function`` (key ``k``), ``function`` itself where its C is too large, or the text of
+    why it failed (warned once here in mode 'auto', unless there is no compiler at all)."""
+    try:
+        return _load(function, cache_directory() / "native" / f"{k}.so")
+    except (OSError, RuntimeError, subprocess.SubprocessError) as err:
+        if isinstance(err, _TooLarge):  # by design in the VM, in every mode
             return function
-        _loaded[k] = loaded
-        return loaded
+        message = f"native code for {function.name()}: {err}"
+        if current != "always" and not isinstance(err, _NoCompiler):  # no compiler: the documented VM case
+            warnings.warn(f"granmodel: {function.name()} runs in CasADi's virtual machine: {message}",
+                          RuntimeWarning, stacklevel=3)
+        return message
 
 
-def whole(build, current: str) -> ca.Function:
+def prefetch(functions, current: str | None = None) -> None:
+    """Load or compile ``functions`` at the same time, one thread each (up to the machine's cores), so that the
+    :func:`compiled` calls that follow find them loaded: for the functions one build needs together (a mesh's
+    residual and Jacobian pieces, a summary's first pass and its peak), whose first compilations then take
+    the longest one's time rather than the sum.  The compiler runs as a subprocess, so the threads wait in
+    parallel.  A failure is recorded as :func:`compiled` records it and raised by the call that needs it."""
+    current = mode() if current is None else current
+    todo = [f for f in functions if current != "never" and eligible(f)]
+    if len(todo) < 2:
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(function):
+        try:
+            compiled(function, current)
+        except NativeCodeError:  # mode 'always': raised again where the function is needed
+            pass
+
+    with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
+        list(pool.map(one, todo))
+
+
+def whole(build, current: str, graph: ca.Function | None = None) -> ca.Function:
     """The MX function ``build(mode)`` as one piece of native code where mode ``current`` allows and its C is small
-    enough (:func:`compiled`, :data:`MAX_MX_SOURCE_BYTES`): built on its sub-functions' VM forms (``build("never")``),
-    which the code generator writes into the same C file, so that the MX graph's own operations (products
-    with the interpolation matrices, sums, indexing) run compiled too; else ``build(current)``, the graph in
-    CasADi's VM calling each sub-function's own native code.  A graph that holds a mesh is compiled once per
-    mesh (the isotropic summary's first pass and packing: 108 → 70 µs a first pass on 32×5)."""
+    enough (:func:`compiled`, :data:`MAX_MX_SOURCE_BYTES`): built on its sub-functions' VM forms (``build("never")``,
+    or ``graph`` if the caller has built it), which the code generator writes into the same C file, so that the
+    MX graph's own operations (products with the interpolation matrices, sums, indexing) run compiled too; else
+    ``build(current)``, the graph in CasADi's VM calling each sub-function's own native code.  A graph that holds
+    a mesh is compiled once per mesh (the isotropic summary's first pass and packing: 108 → 70 µs a first pass
+    on 32×5)."""
     if current != "never":
-        graph = build("never")
+        graph = build("never") if graph is None else graph
         found = compiled(graph, current)
         if found is not graph:
             return found

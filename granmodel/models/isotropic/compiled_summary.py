@@ -173,7 +173,10 @@ class IsotropicCompiledSummary:
     def _build_first_pass(self, current: str) -> NumericFunction:
         """:meth:`_first_pass_graph` as one piece of native code where mode ``current`` allows
         (:func:`granmodel.discretisation.native.whole`)."""
-        return NumericFunction(native.whole(self._first_pass_graph, current))
+        graph = None if current == "never" else self._first_pass_graph("never")
+        if graph is not None:  # the first compilations of the first pass and of the peak's function at once
+            native.prefetch([graph, self._peak.function], current)
+        return NumericFunction(native.whole(self._first_pass_graph, current, graph))
 
     def _first_pass_graph(self, current: str) -> ca.Function:
         """One MX function of (X, p) calling the point functions (native code where the mode allows, mapped
