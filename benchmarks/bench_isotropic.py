@@ -25,7 +25,7 @@ CONFIG = {
 }
 
 
-SWEEP_REPEATS = 3  # the full-API and solve_bvp sweeps, alternating
+SWEEP_REPEATS = 7  # the full-API and solve_bvp sweeps, alternating: the ratio of each pair, run back to back
 
 
 def timed(fn, repeat=1):
@@ -140,6 +140,7 @@ def main() -> dict:
     api = api_runs[-1][1]
     api_times, bvp_times = [t for t, _ in api_runs], [run[0] for run in bvp_runs]
     api_s, bvp_s = float(np.median(api_times)), float(np.median(bvp_times))
+    paired = [b / a for a, b in zip(api_times, bvp_times)]
     _, bvp_failures, bvp_error = bvp_runs[-1]
     profile = profile_table(problem, thetas)
     vm_s = vm_sweep(problem, thetas)
@@ -160,8 +161,11 @@ def main() -> dict:
         "sweep50_solve_bvp_worst_relative_error": bvp_error,
         "ratio_solve_bvp_over_full_api": bvp_s / api_s,
         "ratio_solve_bvp_over_full_api_best": min(bvp_times) / min(api_times),
+        "ratio_solve_bvp_over_full_api_paired_median": float(np.median(paired)),
+        "ratio_solve_bvp_over_full_api_paired_range": [float(min(paired)), float(max(paired))],
         "sweep_repeats": f"full-API and solve_bvp sweeps {SWEEP_REPEATS} times each, alternating: medians, "
-                         "and bests (_best_s)",
+                         "bests (_best_s), and the ratio of each back-to-back pair (_paired_: its median and "
+                         "range; the machine's speed drifts less within a pair than across the run)",
         "full_api_profile": profile,
         "notes": "full-API sweep adds per point: Problem validation, collision-rule build, summary "
                  "(heights by quadrature, density peak by root finding) and the half-mesh error estimate",
@@ -230,7 +234,7 @@ def profile_table(problem: Problem, thetas, rows: int = 12) -> list:
 if __name__ == "__main__":
     rep = main()
     for k, v in rep.items():
-        if isinstance(v, list):
+        if isinstance(v, list) and v and isinstance(v[0], dict):
             print(f"{k}:")
             for row in v:
                 print(f"    {row['cumulative_share']:6.1%}  {row['calls']:6d} calls  {row['function']}")

@@ -500,7 +500,7 @@ class CollocationProblem:
 
     def boundary_residuals(self, r: np.ndarray) -> dict:
         """max |R| over the rows of each named boundary block."""
-        return {name: float(np.max(np.abs(r[rows]))) for name, rows in self.residual_rows.items()}
+        return {name: float(np.abs(r[rows]).max()) for name, rows in self.residual_rows.items()}
 
     def residual_values(self, X, p) -> np.ndarray:
         """R(X; p) as a numpy vector (:attr:`residual`, evaluated without DM conversions)."""

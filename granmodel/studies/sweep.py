@@ -333,12 +333,12 @@ def prediction(value, chain: Chain) -> Discrete | None:
         return None
     x = float(value)
     weights = [math.prod((x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k) for k, xk in enumerate(xs)]
-    unknowns = sum(w * d.unknowns for w, d in zip(weights, discretes))
+    unknowns = np.dot(weights, [d.unknowns for d in discretes])  # one product, not a Python sum of arrays
     halves = [d.half for d in discretes]
     half = None
     if all(h is not None and len(h.offset) == len(halves[0].offset) and same_mesh(h.mesh, halves[0].mesh)
            for h in halves):
-        half = HalfMesh(halves[0].mesh, sum(w * h.offset for w, h in zip(weights, halves)))
+        half = HalfMesh(halves[0].mesh, np.dot(weights, [h.offset for h in halves]))
     return Discrete(last.model, last.mesh, unknowns, dict(last.structure), half)
 
 
