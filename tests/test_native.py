@@ -286,6 +286,38 @@ def test_prefetch_compiles_functions_at_once_and_each_only_once(tmp_path, monkey
         native.compiled(broken, "always")
 
 
+@needs_compiler
+def test_a_failure_is_recorded_before_its_warning_and_an_interrupted_compiler_is_not_a_failure(tmp_path, monkeypatch):
+    """With warnings as errors, the first call raises the failure's warning and the second finds the failure
+    recorded (the VM, no second compilation, no second warning).  A compiler stopped by SIGINT (Ctrl-C reaching
+    a prefetch thread's gcc) raises KeyboardInterrupt and records nothing: the next call compiles."""
+    real = native.compiler()
+    monkeypatch.setenv("GRANMODEL_CACHE_DIR", str(tmp_path / "cache"))
+    log = tmp_path / "runs.log"
+    failing = tmp_path / "failing-cc"
+    failing.write_text(f"#!/bin/sh\necho run >> {log}\nexit 3\n")
+    failing.chmod(0o755)
+    monkeypatch.setenv("CC", str(failing))
+    f = _small_function(16.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(RuntimeWarning, match="small runs in CasADi's virtual machine"):
+            native.compiled(f, "auto")
+        assert native.compiled(f, "auto") is f  # recorded: no warning, no second run
+    assert log.read_text().split() == ["run"]
+
+    interrupted = tmp_path / "interrupted-cc"
+    interrupted.write_text("#!/bin/sh\nkill -INT $$\n")
+    interrupted.chmod(0o755)
+    monkeypatch.setenv("CC", str(interrupted))
+    g = _small_function(17.5)
+    with pytest.raises(KeyboardInterrupt):
+        native.compiled(g, "always")
+    monkeypatch.setenv("CC", " ".join(real))
+    loaded = native.compiled(g, "always")  # nothing was recorded: compiled now
+    assert loaded is not g and float(loaded([0.0, 0.0, 0.0], 1.0)[0][0]) == 18.5
+
+
 def test_the_mode_is_checked_and_restored_and_reaches_worker_processes():
     before = native.mode()
     with pytest.raises(ValueError, match="one of auto, always, never"):

@@ -346,7 +346,8 @@ class _Assembly:
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
         z_ends = X[self.end_columns.tolist()]
         build = partial(self._residual_graph, model, mesh, in_row_order)
-        graph = build("never") if self.ends.residual.is_a("MXFunction") and current != "never" else None
+        graph = (build("never") if self.ends.residual.is_a("MXFunction") and current != "never"
+                 and native.eligible(self.interval.function) else None)  # what R compiled whole would be
         # their first compilations at once (the longest one's time, not the sum): the interval's rows, the ends'
         # rows (the MX build), R alone compiled whole
         ends_mx = [self.ends.function] if self.ends.function.is_a("MXFunction") else []  # (an SX build stays in the VM)

@@ -40,6 +40,7 @@ import os
 import platform
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -69,7 +70,7 @@ def _mode_from_environment() -> str:
 
 
 _state = {"mode": _mode_from_environment()}
-_loaded: dict = {}  # key -> the loaded Function, or the error text where it failed (mode 'auto')
+_loaded: dict = {}  # key -> the loaded Function, the function itself (its C too large), or why it failed
 _lock = threading.Lock()
 _building: dict = {}  # key -> the lock of the thread loading or compiling it (compiled)
 _keys = weakref.WeakKeyDictionary()  # function -> its key: each function object serialised once (compiled)
@@ -160,6 +161,8 @@ def _build(function: ca.Function, cc: list, library: Path) -> None:
         target = Path(work) / f"{name}.so"
         run = subprocess.run([*cc, *FLAGS, str(source), "-o", str(target), "-lm"],
                              capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+        if run.returncode == -signal.SIGINT:  # Ctrl-C reached the compiler (a prefetch thread's): not its failure
+            raise KeyboardInterrupt(f"{' '.join(cc)} interrupted on {function.name()}")
         if run.returncode != 0:
             raise NativeCodeError(f"{' '.join(cc)} failed on {function.name()} (exit {run.returncode}): "
                                   f"{run.stderr.strip()[-2000:]}")
@@ -197,12 +200,15 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
     with _lock:
         if k not in _loaded:
             building = _building.setdefault(k, threading.Lock())
+    warning = None
     if k not in _loaded:
         with building:  # the compiler runs outside _lock: other functions load and compile meanwhile
             if k not in _loaded:
-                _loaded[k] = _load_or_reason(function, k, current)
+                _loaded[k], warning = _load_or_reason(function, k, current)  # recorded before any warning
             with _lock:
                 _building.pop(k, None)
+    if warning is not None:  # once: by the call that tried
+        warnings.warn(warning, RuntimeWarning, stacklevel=2)
     loaded = _loaded[k]
     if isinstance(loaded, str):  # failed in this process
         if current == "always":
@@ -211,27 +217,29 @@ def compiled(function: ca.Function, current: str | None = None) -> ca.Function:
     return loaded
 
 
-def _load_or_reason(function: ca.Function, k: str, current: str):
-    """The loaded library of ``function`` (key ``k``), ``function`` itself where its C is too large, or the text of
-    why it failed (warned once here in mode 'auto', unless there is no compiler at all)."""
+def _load_or_reason(function: ca.Function, k: str, current: str) -> tuple:
+    """(the loaded library of ``function`` (key ``k``), ``function`` itself where its C is too large, or the text of
+    why it failed; the warning to give, or None: in mode 'auto' a failure is warned of, unless there is no
+    compiler at all).  A compiler stopped by Ctrl-C is not a failure: KeyboardInterrupt, nothing recorded."""
     try:
-        return _load(function, cache_directory() / "native" / f"{k}.so")
+        return _load(function, cache_directory() / "native" / f"{k}.so"), None
     except (OSError, RuntimeError, subprocess.SubprocessError) as err:
         if isinstance(err, _TooLarge):  # by design in the VM, in every mode
-            return function
+            return function, None
         message = f"native code for {function.name()}: {err}"
         if current != "always" and not isinstance(err, _NoCompiler):  # no compiler: the documented VM case
-            warnings.warn(f"granmodel: {function.name()} runs in CasADi's virtual machine: {message}",
-                          RuntimeWarning, stacklevel=3)
-        return message
+            return message, f"granmodel: {function.name()} runs in CasADi's virtual machine: {message}"
+        return message, None
 
 
 def prefetch(functions, current: str | None = None) -> None:
-    """Load or compile ``functions`` at the same time, one thread each (up to the machine's cores), so that the
-    :func:`compiled` calls that follow find them loaded: for the functions one build needs together (a mesh's
-    residual and Jacobian pieces, a summary's first pass and its peak), whose first compilations then take
-    the longest one's time rather than the sum.  The compiler runs as a subprocess, so the threads wait in
-    parallel.  A failure is recorded as :func:`compiled` records it and raised by the call that needs it."""
+    """Load or compile ``functions`` at the same time, one thread each, so that the :func:`compiled` calls that
+    follow find them loaded: for the functions one build needs together (a mesh's residual and Jacobian pieces,
+    a summary's first pass and its peak), whose first compilations then take the longest one's time rather
+    than the sum on a machine with the cores for them.  The compiler runs as a subprocess, so the threads
+    wait in parallel.  A failure is recorded as :func:`compiled` records it (its warning given here) and, in
+    mode 'always', raised by the call that needs the function.  On Ctrl-C the calls not yet started are
+    cancelled and the interrupt is raised at once; compilations already running finish in their threads."""
     current = mode() if current is None else current
     todo = [f for f in functions if current != "never" and eligible(f)]
     if len(todo) < 2:
@@ -244,8 +252,13 @@ def prefetch(functions, current: str | None = None) -> None:
         except NativeCodeError:  # mode 'always': raised again where the function is needed
             pass
 
-    with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
+    pool = ThreadPoolExecutor(max_workers=len(todo))
+    try:
         list(pool.map(one, todo))
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 def whole(build, current: str, graph: ca.Function | None = None) -> ca.Function:
