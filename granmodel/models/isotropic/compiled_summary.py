@@ -99,7 +99,7 @@ def peak_function(model, degree: int, tau: np.ndarray) -> ca.Function:
     An MX graph calling two SX functions — one Newton step's dν/dx and its derivative, and the point fields at
     one point of the interval — :data:`PEAK_NEWTON_STEPS` and len(HEIGHT_RULE) + 1 times: the same operations as
     the SX functions inlined, but generated as C once each (the inlined SX graph took gcc 2.5–2.9 s, the first
-    solve's longest compilation; this graph ~0.2 s)."""
+    solve's longest compilation; this graph 0.4–0.5 s)."""
     ns, na = model.states.size, model.algebraics.size
     Y = ca.SX.sym("Y", ns * (degree + 1))
     A = ca.SX.sym("A", na * degree)
