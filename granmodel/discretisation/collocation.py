@@ -332,12 +332,17 @@ class _Assembly:
         return Z, ca.DM(np.asarray(mesh[:-1])).T, ca.DM(np.diff(mesh)).T
 
     @staticmethod
+    def _ends_compiled(function: ca.Function) -> bool:
+        """Whether the ends' rows ``function`` is compiled (:meth:`_ends_code`): their MX build only."""
+        return function.is_a("MXFunction")
+
+    @staticmethod
     def _ends_code(function: ca.Function, current: str) -> ca.Function:
         """The ends' rows as they run: the MX build (a model's ``vectorised_ends``) as native code where the
         mode allows and its generated C is small (:func:`native.eligible`; the isotropic ends' residual
         18 -> 12 us, the anisotropic ones' 34 -> 16 us), the scalar SX build in the VM (compiled, 23 000–38 000
         instructions take gcc 10 s or more for a few microseconds)."""
-        return native.compiled(function, current) if function.is_a("MXFunction") else function
+        return native.compiled(function, current) if _Assembly._ends_compiled(function) else function
 
     def functions(self, model, mesh, in_row_order, current: str) -> tuple:
         """(R alone, (R, the Jacobian's nonzeros in CSC order)) as NumericFunctions of (X, p), and whether the
@@ -346,19 +351,19 @@ class _Assembly:
         X, p = ca.MX.sym("X", self.n_unknowns), ca.MX.sym("p", model.parameters.size)
         z_ends = X[self.end_columns.tolist()]
         build = partial(self._residual_graph, model, mesh, in_row_order)
-        graph = (build("never") if self.ends.residual.is_a("MXFunction") and current != "never"
+        graph = (build("never") if self._ends_compiled(self.ends.residual) and current != "never"
                  and native.eligible(self.interval.function) else None)  # what R compiled whole would be
         # their first compilations at once (the longest one's time, not the sum): the interval's rows, the ends'
-        # rows (the MX build), R alone compiled whole
-        ends_mx = [self.ends.function] if self.ends.function.is_a("MXFunction") else []  # (an SX build stays in the VM)
-        native.prefetch([self.interval.function, *ends_mx, *([] if graph is None else [graph])], current)
+        # rows where they are compiled, R alone compiled whole
+        ends = [self.ends.function] if self._ends_compiled(self.ends.function) else []
+        native.prefetch([self.interval.function, *ends, *([] if graph is None else [graph])], current)
         r_ends, j_ends = self._ends_code(self.ends.function, current)(z_ends, p)
         both = native.compiled(self.interval.function, current)
         # R alone, which every chord step evaluates, is compiled whole where the ends' rows are the MX build (the
         # gathers of X and the row order in the C too: isotropic 32×5, 24 -> 20 µs; a scalar SX build's C would
         # be too large); its pieces' own native code (the interval's and the ends' rows alone, 0.2 and 0.4 s of
         # gcc) is then not needed and not compiled (native.whole builds the graph on their VM forms)
-        whole = self.ends.residual.is_a("MXFunction") and both is not self.interval.function
+        whole = self._ends_compiled(self.ends.residual) and both is not self.interval.function
         in_vm = both is self.interval.function or (
             not whole and native.compiled(self.interval.residual, current) is self.interval.residual)
         if in_vm:  # the VM: the inlined graph
@@ -408,8 +413,7 @@ class CollocationProblem:
         self.n_unknowns = n = N * self._stride + ns + 2 * nb
         pos = self.positions
         # each interval's unknowns z = (y_i, (y_ij, a_ij)_j, y_{i+1}) and rows (its d(ns + na) + ns equations)
-        inner = np.concatenate([pos["states"], pos["algebraic"]], axis=2).reshape(N, -1)
-        interval_columns = np.hstack([pos["nodes"][:-1], inner, pos["nodes"][1:]])
+        interval_columns = np.hstack([pos["nodes"][:-1], self._interior_columns, pos["nodes"][1:]])
         end_columns = np.concatenate([pos["nodes"][0], pos["end_algebraic"][0], pos["nodes"][-1],
                                       pos["end_algebraic"][1]])
         n_base = nb + sum(s for s in base.values())
@@ -516,10 +520,14 @@ class CollocationProblem:
         """Where the Jacobian's interval blocks are (:class:`~granmodel.solvers.linear.IntervalBlocks`, for the
         static condensation): per interval its collocation-point unknowns, its d(ns + na) collocation rows, its
         ns continuity rows, and the node states."""
-        pos, m = self.positions, self.degree * (self.n_states + self.n_algebraic)
-        interior = np.concatenate([pos["states"], pos["algebraic"]], axis=2).reshape(self.n_intervals, -1)
-        rows = self._interval_rows
-        return IntervalBlocks(interior, rows[:, :m], rows[:, m:], pos["nodes"])
+        m, rows = self.degree * (self.n_states + self.n_algebraic), self._interval_rows
+        return IntervalBlocks(self._interior_columns, rows[:, :m], rows[:, m:], self.positions["nodes"])
+
+    @cached_property
+    def _interior_columns(self) -> np.ndarray:
+        """(N, d(ns + na)): each interval's collocation-point unknowns (states and algebraics, point by point)."""
+        pos = self.positions
+        return np.concatenate([pos["states"], pos["algebraic"]], axis=2).reshape(self.n_intervals, -1)
 
     @property
     def jacobian_structure(self) -> tuple:

@@ -72,18 +72,27 @@ class Band:
         return self.rows <= BAND_FRACTION * self.n
 
 
+def _csc_columns(J: sp.csc_matrix) -> np.ndarray:
+    """The column of each stored entry of ``J`` (CSC order), beside ``J.indices``, their rows."""
+    return np.repeat(np.arange(J.shape[1]), np.diff(J.indptr))
+
+
+def _band_positions(kl: int, ku: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Flat positions of the entries (rows, cols) in LAPACK's column-major band storage of 2·kl + ku + 1 rows:
+    A[i, j] at ab[kl + ku + i − j, j]."""
+    return (kl + ku + rows - cols + cols * (2 * kl + ku + 1)).astype(np.intp)
+
+
 def band_of(J: sp.spmatrix) -> Band:
     """The band of ``J``'s pattern (square; its stored entries, in CSC order)."""
     J = sp.csc_matrix(J)
     n = J.shape[0]
     if J.shape != (n, n):
         raise ValueError(f"a square matrix is needed, got {J.shape}")
-    cols = np.repeat(np.arange(n), np.diff(J.indptr))
-    rows = J.indices
+    cols, rows = _csc_columns(J), J.indices
     kl = int(max(0, np.max(rows - cols, initial=0)))
     ku = int(max(0, np.max(cols - rows, initial=0)))
-    band_row = kl + ku + rows - cols  # LAPACK: A[i, j] at ab[kl + ku + i − j, j]
-    return Band(n, kl, ku, (band_row + cols * (2 * kl + ku + 1)).astype(np.intp), J.indptr, J.indices)
+    return Band(n, kl, ku, _band_positions(kl, ku, rows, cols), J.indptr, J.indices)
 
 
 class BandedLU:
@@ -211,8 +220,7 @@ def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks, band: Band | None = 
     k = nodes.shape[1]
     if local_rows.shape != (N, m) or link_rows.shape != (N, k) or nodes.shape != (N + 1, k) or N == 0:
         return None
-    cols = np.repeat(np.arange(n), np.diff(J.indptr))
-    rows = J.indices
+    cols, rows = _csc_columns(J), J.indices
     # per unknown: its interval and place if interior, else its place among the kept unknowns; per row likewise
     interval_of_col = np.full(n, -1)
     interval_of_col[interior] = np.arange(N)[:, None]
@@ -275,13 +283,10 @@ def condensation_of(J: sp.spmatrix, blocks: IntervalBlocks, band: Band | None = 
     pattern = sp.csc_matrix((np.ones(len(s_rows) + len(d_rows)), (np.concatenate([s_rows, d_rows]),
                                                                   np.concatenate([s_cols, d_cols]))), shape=(nc, nc))
     kept_band = band_of(pattern)
-    width = kept_band.rows
-
-    def flat(r, c):
-        return (kept_band.kl + kept_band.ku + r - c + c * width).astype(np.intp)
-
+    kl, ku = kept_band.kl, kept_band.ku
     return Condensation(n, IntervalBlocks(interior, local_rows, link_rows, nodes), positions, kept, kept_rows,
-                        kept_band, flat(s_rows, s_cols), flat(d_rows, d_cols), link_in_kept,
+                        kept_band, _band_positions(kl, ku, s_rows, s_cols), _band_positions(kl, ku, d_rows, d_cols),
+                        link_in_kept,
                         np.ascontiguousarray(pair_in_kept[:, :k]), band_of(J) if band is None else band)
 
 
