@@ -97,13 +97,19 @@ class NamedLayout:
     # --- writing ------------------------------------------------------------------------------
     def pack(self, **values) -> np.ndarray:
         """Flat numpy vector from every block by name (a numpy array per block, or a scalar)."""
-        missing = [n for n in self.names if n not in values]
-        extra = [n for n in values if n not in self._slices]
-        if missing or extra:
+        if len(values) != len(self._slices) or not all(n in values for n in self._slices):
+            missing = [n for n in self.names if n not in values]
+            extra = [n for n in values if n not in self._slices]
             raise KeyError(f"layout {self!r}: missing {missing}, unknown {extra}")
         out = np.empty(self.size)
         for name, s in self._slices.items():
-            block = np.asarray(values[name], float).ravel()
+            value = values[name]
+            if type(value) is float:  # a size-1 block given as a number (most of a parameter vector's blocks)
+                if s.stop - s.start != 1:
+                    raise ValueError(f"block '{name}' needs {s.stop - s.start} values, got 1")
+                out[s.start] = value
+                continue
+            block = np.asarray(value, float).ravel()
             if block.size != s.stop - s.start:
                 raise ValueError(f"block '{name}' needs {s.stop - s.start} values, got {block.size}")
             out[s] = block

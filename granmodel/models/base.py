@@ -31,6 +31,7 @@ from granmodel import registry
 from granmodel.boundaries.base import QuadratureOptions
 from granmodel.errors import ModelMismatchError
 from granmodel.layout import NamedLayout
+from granmodel.parameters.types import json_key
 
 # The hooks below receive the pipeline (a granmodel.simulation.Simulation, "sim"), read a
 # granmodel.solution.Solution and return granmodel.solvers.newton.NewtonResult: named here, not imported
@@ -77,8 +78,7 @@ class ProblemSetup:
     def from_problem(cls, problem) -> "ProblemSetup":
         """The setup of ``problem``: its boundary plugin instance, collision rule, β and tangential projector."""
         boundary = registry.boundaries[problem.boundary.kind](problem.boundary)
-        rule = collision_rule(problem.boundary.kind, problem.boundary.model_dump_json(),
-                              problem.solver.quadrature.model_dump_json())
+        rule = collision_rule(problem.boundary.kind, json_key(problem.boundary), json_key(problem.solver.quadrature))
         rank, projector = rule.tangential_rank()
         return cls(problem, boundary, rule, problem.beta(), rank, projector)
 
@@ -212,7 +212,7 @@ class Model(ABC):
     # --- optional hooks (defaults suit a horizontal bed) -----------------------------------------
     def degenerate(self, setup: ProblemSetup) -> str | None:
         """Why the bed is compact and unthermalised (no energy input), or None."""
-        if setup.energy_input_capacity() <= 1e-14 * (1.0 + np.trace(setup.beta)):
+        if setup.energy_input_capacity() <= 1e-14 * (1.0 + setup.beta.trace()):
             return ("no energy input: the vibration has no component along any collision normal of this "
                     "boundary (F_ii = 0)")
         return None

@@ -6,6 +6,7 @@ pipeline needs (warm-start fields, re-packing onto another mesh for the error es
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from functools import lru_cache
 
@@ -67,8 +68,8 @@ def gauss_points(mesh: np.ndarray, order: int):
 def slip_direction_deg(u_t: float, u_tau: float, w0: float) -> float:
     """Direction of the floor velocity from t toward τ (degrees); 0 when the slip is below round-off of a
     symmetric drive, 1e-12 max(T^½(0), 1)."""
-    resolved = float(np.hypot(u_t, u_tau)) > 1e-12 * max(float(w0), 1.0)
-    return float(np.degrees(np.arctan2(u_tau, u_t))) if resolved else 0.0
+    resolved = math.hypot(u_t, u_tau) > 1e-12 * max(float(w0), 1.0)  # math on numbers: numpy's scalar calls cost µs
+    return math.degrees(math.atan2(u_tau, u_t)) if resolved else 0.0
 
 
 def summary_change(summary: dict, other: dict, keys, velocity_keys, velocity_floor: float, mass_holdup: float) -> float:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import math
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -189,9 +190,10 @@ class Problem(InputModel):
 
     @model_validator(mode="after")
     def _vibration_is_dimensionable(self):
-        beta = self.beta()  # harmonic input needs the particle diameter
-        if not np.all(np.isfinite(beta)) or np.trace(beta) / 3.0 > MAX_ENERGY:
-            raise ValueError(f"the vibration gives β = B/(σg) with energy tr(β)/3 = {np.trace(beta) / 3.0:g}; "
+        rows = self._beta_rows  # harmonic input needs the particle diameter
+        energy = (rows[0] + rows[4] + rows[8]) / 3.0  # tr(β)/3, in floats: this runs for every validated problem
+        if not all(math.isfinite(b) for b in rows) or energy > MAX_ENERGY:
+            raise ValueError(f"the vibration gives β = B/(σg) with energy tr(β)/3 = {energy:g}; "
                              f"admissible: finite and at most {MAX_ENERGY:g} (check the amplitudes, frequency, "
                              "gravity and particles.diameter_m)")
         return self

@@ -20,6 +20,7 @@ import math
 import numbers
 import types
 import typing
+from collections import OrderedDict
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Strict, ValidationError, model_validator
@@ -186,6 +187,27 @@ def screen_numbers(model: type[BaseModel], data: Any) -> Any:
     if errors:
         raise ValidationError.from_exception_data(model.__name__, errors)
     return out
+
+
+_JSON_KEYS: OrderedDict = OrderedDict()  # id → (model, its JSON): the most recent frozen models' keys
+JSON_KEYS_KEPT = 64
+
+
+def json_key(model: BaseModel) -> str:
+    """``model.model_dump_json()``: the key of what is built from an input alone (a boundary's collision rule).
+    Kept for the most recent frozen (immutable) models, so that the sections a sweep's problems share are
+    dumped once, not once per point; a mutable model is dumped every time.  The entry holds the model, so its
+    id is not reused while it is kept."""
+    if not type(model).model_config.get("frozen"):
+        return model.model_dump_json()
+    found = _JSON_KEYS.get(id(model))
+    if found is not None and found[0] is model:
+        return found[1]
+    text = model.model_dump_json()
+    _JSON_KEYS[id(model)] = (model, text)
+    while len(_JSON_KEYS) > JSON_KEYS_KEPT:
+        _JSON_KEYS.popitem(last=False)
+    return text
 
 
 class InputModel(BaseModel):

@@ -53,14 +53,17 @@ class StatisticalVibration(InputModel):
         "ξ_nτ, phase of n relative to τ (any finite angle, reduced exactly into (−360, 360))"))
 
     def beta(self, particles: Particles | None = None, gravity_m_s2: float = STANDARD_GRAVITY) -> np.ndarray:
+        """β_ij = V_i V_j cos ξ_ij (5.8) in floats (a 3×3 of numpy element operations cost ~8 µs, once per
+        validated problem: a sweep validates one per point), then one array."""
         th, ph = self.theta_deg, self.phi_deg
-        v = np.sqrt(3.0 * self.energy) * np.array([sind(th) * cosd(ph), sind(th) * sind(ph), cosd(th)])
+        scale = math.sqrt(3.0 * self.energy)
+        v = (scale * (sind(th) * cosd(ph)), scale * (sind(th) * sind(ph)), scale * cosd(th))  # (t, τ, n)
         xnt, xnta = self.phase_nt_deg, self.phase_ntau_deg
-        cos = np.ones((3, 3))
-        cos[N, T] = cos[T, N] = cosd(xnt)
-        cos[N, TAU] = cos[TAU, N] = cosd(xnta)
-        cos[T, TAU] = cos[TAU, T] = cosd(xnta - xnt)
-        return np.outer(v, v) * cos
+        cos = [[1.0] * 3 for _ in range(3)]
+        cos[N][T] = cos[T][N] = cosd(xnt)
+        cos[N][TAU] = cos[TAU][N] = cosd(xnta)
+        cos[T][TAU] = cos[TAU][T] = cosd(xnta - xnt)
+        return np.array([[v[i] * v[j] * cos[i][j] for j in range(3)] for i in range(3)])
 
 
 class HarmonicVibration(InputModel):

@@ -17,6 +17,7 @@ neighbour's Jacobian); a fresh solver starts from none, so a solve never depends
 """
 from __future__ import annotations
 
+import math
 import warnings
 import weakref
 from dataclasses import dataclass, field
@@ -107,9 +108,9 @@ def _residual(problem, x, p) -> np.ndarray:
 
 
 def _norm(r: np.ndarray) -> float:
-    """‖r‖∞, or inf if any entry is not finite (the max propagates a NaN: one pass over r, not three)."""
-    norm = float(np.abs(r).max())
-    return norm if np.isfinite(norm) else np.inf
+    """‖r‖∞, or inf if any entry is not finite (max and min each propagate a NaN: no |r| temporary)."""
+    norm = max(float(r.max()), -float(r.min()))  # each propagates a NaN; no |r| temporary
+    return norm if math.isfinite(norm) else np.inf
 
 
 class NewtonSolver:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -307,6 +306,16 @@ class Chain:
         return (self.points[-1].solution, self.points[-1].value) if self.points else (None, None)
 
 
+def _lagrange_weight(x: float, xs: list, k: int) -> float:
+    """The Lagrange basis polynomial of node k of ``xs`` at x, Π_{j≠k} (x − x_j)/(x_k − x_j) (a plain loop: a
+    generator per weight cost more than the predictor's products)."""
+    weight, xk = 1.0, xs[k]
+    for j, xj in enumerate(xs):
+        if j != k:
+            weight *= (x - xj) / (xk - xj)
+    return weight
+
+
 def prediction(value, chain: Chain) -> Discrete | None:
     """The unknowns at ``value`` extrapolated from the chain's last converged points (natural-parameter
     continuation's predictor): the Lagrange polynomial through those of the most recent point's model,
@@ -332,13 +341,13 @@ def prediction(value, chain: Chain) -> Discrete | None:
     if len(xs) < 2 or len(set(xs)) < len(xs):
         return None
     x = float(value)
-    weights = [math.prod((x - xj) / (xk - xj) for j, xj in enumerate(xs) if j != k) for k, xk in enumerate(xs)]
-    unknowns = np.dot(weights, [d.unknowns for d in discretes])  # one product, not a Python sum of arrays
+    weights = np.array([_lagrange_weight(x, xs, k) for k in range(len(xs))])
+    unknowns = weights @ np.array([d.unknowns for d in discretes])  # one product, not a Python sum of arrays
     halves = [d.half for d in discretes]
     half = None
     if all(h is not None and len(h.offset) == len(halves[0].offset) and same_mesh(h.mesh, halves[0].mesh)
            for h in halves):
-        half = HalfMesh(halves[0].mesh, np.dot(weights, [h.offset for h in halves]))
+        half = HalfMesh(halves[0].mesh, weights @ np.array([h.offset for h in halves]))
     return Discrete(last.model, last.mesh, unknowns, dict(last.structure), half)
 
 

@@ -48,7 +48,7 @@ COLLOCATION_REFINE_STEPS = 2  # at the collocation points, from λ that solves t
 POINT_FIELDS = ("w", "q", "nu", "free", "h", "slope")  # rows of point_function's output, by name: FIELD[name]
 FIELD = {name: row for row, name in enumerate(POINT_FIELDS)}
 COLLOCATION_FIELDS = ("nu", "h", "slope")  # the fields the summary takes at the collocation points
-PASS_OUTPUTS = ("scan_slope", "scan_nu", "z_nodes", "scalars")  # the first pass's outputs, in order
+PASS_OUTPUTS = ("bracket_score", "z_nodes", "scalars")  # the first pass's outputs, in order
 PASS_SCALARS = ("beta", "w0", "q0", "nu0", "w_top", "h_top", "u_t", "u_tau")  # its scalars, in order
 
 
@@ -184,7 +184,9 @@ class IsotropicCompiledSummary:
         mesh nodes, the partial interval's Gauss nodes, the top (and below degree 5 the whole intervals' Gauss
         nodes) the states and λ as one sparse product with X (:meth:`CollocationProblem.interpolation_matrices`)
         — and doing the sums of the height integral, so that a summary is this call, the choice of the peak's
-        bracket and the peak's call.  Outputs (:data:`PASS_OUTPUTS`): dν/dx and ν on :attr:`scan`, the height
+        bracket and the peak's call.  Outputs (:data:`PASS_OUTPUTS`): per segment k of :attr:`scan` the bracket's
+        score, ν_k where dν/dx changes sign from + to − on [scan_k, scan_k+1] and −1 elsewhere (ν > 0: the peak's
+        bracket is the first segment of largest score, the evaluator's rule; none if that is −1), the height
         z at every mesh node (the integral's sums interval by interval), and the scalars of
         :data:`PASS_SCALARS`: β = z(0.99) ((5.1)'s heights, log singularity at x = 1 subtracted), T^½ and q at
         the floor, ν at the floor, T^½ at the top, h_top = T(1), and the slip u_t, u_τ."""
@@ -233,7 +235,10 @@ class IsotropicCompiledSummary:
         u = f["slip"](w0, p)
         scalars = {"beta": beta, "w0": w0, "q0": nodes[FIELD["q"], 0], "nu0": nodes[FIELD["nu"], 0], "w_top": w_top,
                    "h_top": h_top, "u_t": u[0], "u_tau": u[1]}
-        outputs = [on_scan("slope", "slope"), on_scan("nu", "nu"), z_nodes, ca.vertcat(*[scalars[k] for k in PASS_SCALARS])]
+        slope, nu = on_scan("slope", "slope"), on_scan("nu", "nu")
+        down = ca.logic_and(slope[:-1] > 0, slope[1:] <= 0)  # the evaluator's sign change of dν/dx, segment by segment
+        score = ca.if_else(down, nu[:-1], -1.0)
+        outputs = [score, z_nodes, ca.vertcat(*[scalars[k] for k in PASS_SCALARS])]
         return ca.Function("iso_summary_points", [X, p], outputs, ["X", "p"], list(PASS_OUTPUTS))
 
     def __call__(self, X: np.ndarray, p, fallback) -> dict:
@@ -241,14 +246,13 @@ class IsotropicCompiledSummary:
         iteration does not converge."""
         X = np.asarray(X, float).ravel()
         pv = np.asarray(p, float).ravel()
-        s_scan, nu_scan, z_nodes, values = self._first_pass()(X, pv)
+        score, z_nodes, values = self._first_pass()(X, pv)
         s = dict(zip(PASS_SCALARS, values.tolist()))
-        down = np.nonzero((s_scan[:-1] > 0) & (s_scan[1:] <= 0))[0]
-        if len(down) == 0:
+        k = int(score.argmax())  # the first of the largest ν among the sign changes of dν/dx (−1: none)
+        if score[k] < 0.0:
             nu_max, beta_d = s["nu0"], 0.0
         else:
             d = self.compiled.degree
-            k = int(down[np.argmax(nu_scan[down])])
             lo, hi = float(self.scan[k]), float(self.scan[k + 1])
             i = k // (d + 1)  # the scan runs interval by interval: node i, then interval i's d Legendre points
             a, b = float(self.mesh[i]), float(self.mesh[i + 1])

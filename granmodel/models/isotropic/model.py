@@ -182,11 +182,22 @@ class IsotropicFreeSurface(Model):
         """:meth:`base_function` at numbers, numpy in and out: u (3,), q0, M (3,), F and D (3, 3) by name.  The
         MX build without DM conversions (p holds the wall's rule): ~0.03 ms a call instead of ~0.5 ms."""
         if "base_values" not in self._functions:
-            self._functions["base_values"] = NumericFunction(self.base_function(ca.MX))
+            self._functions["base_values"] = NumericFunction(self.base_function(ca.MX), native=True)
         values = dict(zip(BASE_OUTPUTS, self._functions["base_values"](w0, p)))  # flat, column-major
         values["q0"] = float(values["q0"][0])
         values["F"], values["D"] = (values[k].reshape(3, 3, order="F") for k in ("F", "D"))
         return values
+
+    def base_supplies(self, ws: np.ndarray, p) -> np.ndarray:
+        """q(0) of :meth:`base_values` at each base temperature w(0) of ``ws``: for more than one, one call of the
+        base function mapped over them (the cold guess's grid: 25 calls of 18 µs → one of ~40 µs)."""
+        ws = np.asarray(ws, float).ravel()
+        if len(ws) == 1:
+            return np.array([self.base_values(float(ws[0]), p)["q0"]])
+        key = ("base_supplies", len(ws))
+        if key not in self._functions:
+            self._functions[key] = NumericFunction(self.base_function(ca.MX), native=True, map_size=len(ws), shared=(1,))
+        return self._functions[key](ws, p)[BASE_OUTPUTS.index("q0")]
 
     def __init__(self, closure, boundary_cls, n_nodes: int, structure: tuple = ()):
         super().__init__(closure, boundary_cls, n_nodes, structure)
@@ -223,7 +234,7 @@ class IsotropicFreeSurface(Model):
         pressure = np.asarray(pressure, float)
         T = np.broadcast_to(np.asarray(T, float), pressure.shape)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-            table = self.log_pressure(LOGIT_TABLE, 1.0, e)
+            table = self._log_pressure_table(e)
             target = np.log(pressure) - np.log(T)
             k = np.searchsorted(table, target) if np.all(np.diff(table) > 0) else np.zeros(pressure.shape, int)
             found = (k > 0) & (k < len(LOGIT_TABLE))
@@ -238,6 +249,18 @@ class IsotropicFreeSurface(Model):
             lam = np.where(redo, 0.0, lam)
             lam[redo] = self.logit_by_bisection(pressure[redo], T[redo], e)
         return lam
+
+    def _log_pressure_table(self, e: float) -> np.ndarray:
+        """log p(λ, T = 1) on :data:`LOGIT_TABLE` (read-only), kept for the last few restitutions e: a function of
+        the closure and e alone, which a cold guess asks for twice."""
+        tables = self._functions.setdefault("log_pressure_table", {})
+        if e not in tables:
+            while len(tables) >= 8:
+                tables.pop(next(iter(tables)))
+            table = self.log_pressure(LOGIT_TABLE, 1.0, e)
+            table.flags.writeable = False
+            tables[e] = table
+        return tables[e]
 
     def logit_by_bisection(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
         """λ solving p(ν, T) = pressure > 0 for any closure whose log p increases with λ: bisection on
@@ -419,7 +442,7 @@ class IsotropicFreeSurface(Model):
 
         def mismatches(logws):  # log supply − log dissipation at each base temperature, in one vectorised pass
             ws = np.exp(np.asarray(logws, float))
-            supplies = np.array([self.base_values(wk, p)["q0"] for wk in ws])
+            supplies = self.base_supplies(ws, p)
             dissipated = np.trapezoid(rates(ws), xs, axis=1)
             return np.log(np.maximum(supplies, 1e-300)) - np.log(np.maximum(dissipated, 1e-300))
 
