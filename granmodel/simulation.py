@@ -54,7 +54,8 @@ class Simulation:
         # the parameter vector as a numpy vector: every consumer takes one, and converting a DM of this size
         # (the wall's quadrature rule is in it) costs ~0.15 ms a time, several times a point
         values = self.model.parameter_values(self.setup)
-        self.p = np.asarray(values.full() if isinstance(values, ca.DM) else values, float).ravel()
+        self.p = np.array(values.full() if isinstance(values, ca.DM) else values, float).ravel().copy()
+        self.p.flags.writeable = False  # frozen: NumericFunction copies it into its buffers once, not every call
 
     # --- building blocks the models' hooks use ------------------------------------------------
     @property

@@ -109,20 +109,28 @@ class NumericFunction:
             dense = [f.sparsity_out(i).is_dense() for i in range(f.n_out())]
             rows = [None if d else np.array(f.sparsity_out(i).find()) for i, d in enumerate(dense)]  # column-major
             numel = [f.numel_out(i) for i in range(f.n_out())]
-            state = self._local.state = (current, f, run, ins, outs, rows, numel, buf)  # f and buf kept alive
+            held = [None] * len(ins)  # per input: the frozen array its buffer holds a copy of (__call__)
+            state = self._local.state = (current, f, run, ins, outs, rows, numel, buf, held)  # f and buf kept alive
         return state
 
     def __call__(self, *args) -> list:
         """The outputs (dense numpy vectors, in the function's column-major order) at the inputs ``args``
         (array-likes of the inputs' sizes; for a mapped function an input of one point's size is repeated
-        for every point, as CasADi does)."""
-        _, _, run, ins, outs, rows, numel, _ = self._state()
-        for buffer, value in zip(ins, args):
+        for every point, as CasADi does).  An array that is read-only and owns its data (a simulation's parameter
+        vector: 2 730 numbers for the isotropic default wall) is copied into its input's buffer once, not again
+        while it is given again."""
+        _, _, run, ins, outs, rows, numel, _, held = self._state()
+        for i, (buffer, value) in enumerate(zip(ins, args)):
+            if value is held[i]:  # frozen, and in the buffer already
+                continue
+            held[i] = None
             if type(value) is float:  # a number: the input, or a mapped function's input repeated
                 buffer.fill(value)
                 continue
             if type(value) is np.ndarray and value.ndim == 1 and value.size == buffer.size:
                 buffer[:] = value  # the common case, without the conversions below
+                if not value.flags.writeable and value.flags.owndata:
+                    held[i] = value
                 continue
             value = np.asarray(value, float).ravel(order="F")
             if value.size != buffer.size and value.size and buffer.size % value.size == 0:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import blas
 
 from granmodel.solvers.linear import (
     Band,
@@ -64,10 +65,17 @@ class NewtonResult:
         """R at x if it was evaluated at this x (a caller may replace x afterwards), on ``problem`` and with
         the parameters ``p``; else None."""
         if self.r is None or self.problem is not problem or self.p is None or self.r_at is None \
-                or self.x is None or not np.array_equal(self.r_at, self.x) \
+                or self.x is None or not _same_values(self.r_at, self.x) \
                 or not (self.p is p or np.array_equal(self.p, p)):
             return None
         return self.r
+
+
+def _same_values(a: np.ndarray, b) -> bool:
+    """Whether ``b`` holds exactly the values of ``a`` (byte for byte: a copy's test that nothing changed since;
+    ~1 µs where numpy's array_equal takes ~5)."""
+    b = np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
 
 
 def _is_own_pattern(problem, J) -> bool:
@@ -108,8 +116,14 @@ def _residual(problem, x, p) -> np.ndarray:
 
 
 def _norm(r: np.ndarray) -> float:
-    """‖r‖∞, or inf if any entry is not finite (max and min each propagate a NaN: no |r| temporary)."""
-    norm = max(float(r.max()), -float(r.min()))  # each propagates a NaN; no |r| temporary
+    """‖r‖∞, or inf if any entry is not finite.  Two BLAS calls where every entry is finite: idamax finds the largest
+    |r_i| exactly, and r·r (which cannot overflow below 1e150) is finite only if no entry is a NaN or infinite —
+    ~0.6 µs against ~2 µs for numpy's reduction, seven times a sweep point; else numpy's max |r|."""
+    if type(r) is np.ndarray and r.dtype == np.float64 and r.ndim == 1 and r.size:
+        norm = abs(float(r[blas.idamax(r)]))
+        if norm < 1e150 and math.isfinite(blas.ddot(r, r)):  # (a NaN norm fails the comparison)
+            return norm
+    norm = float(np.abs(np.asarray(r, float)).max())
     return norm if math.isfinite(norm) else np.inf
 
 
@@ -272,7 +286,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
     res, fresh, factorisations, last = _norm(r), False, 0, lu
     if lu is not None and expected_contraction is not None and refresh_steps is not None \
             and tolerance < res < np.inf and 0.0 < expected_contraction < 1.0 \
-            and np.log(res / tolerance) / -np.log(expected_contraction) > refresh_steps:
+            and math.log(res / tolerance) / -math.log(expected_contraction) > refresh_steps:
         lu = None
     given, seen = lu, None
     max_iterations = min(max_iterations, CHORD_MAX_ITERATIONS)
@@ -280,7 +294,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         if res <= tolerance:
             return NewtonResult(x, True, it - 1, res, f"chord-newton ({factorisations} factorisations)", r=r,
                                 contraction=seen), last
-        if not np.isfinite(res):
+        if not math.isfinite(res):
             break
         if lu is None:
             try:
@@ -292,7 +306,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
         trial = x + lu.solve(-r)
         r_trial = _residual(problem, trial, p)
         res_trial = _norm(r_trial)
-        if lu is given and np.isfinite(res_trial):
+        if lu is given and math.isfinite(res_trial):
             seen = max(seen or 0.0, res_trial / res)
         if not res_trial < res:
             if fresh:
@@ -315,7 +329,7 @@ def damped_newton(problem, x0, p, tolerance, max_iterations, linearise=None) -> 
     r = _residual(problem, x, p)
     res = _norm(r)
     history = [res]
-    if not np.isfinite(res):
+    if not math.isfinite(res):
         return NewtonResult(x, False, 0, res, "damped-newton", "initial guess gives a non-finite residual", history, r=r)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
