@@ -109,7 +109,7 @@ class NamedLayout:
                     raise ValueError(f"block '{name}' needs {s.stop - s.start} values, got 1")
                 out[s.start] = value
                 continue
-            block = np.asarray(value, float).ravel()
+            block = value if type(value) is np.ndarray and value.ndim == 1 else np.asarray(value, float).ravel()
             if block.size != s.stop - s.start:
                 raise ValueError(f"block '{name}' needs {s.stop - s.start} values, got {block.size}")
             out[s] = block

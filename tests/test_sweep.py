@@ -59,7 +59,7 @@ def test_the_predictor_saves_iterations_and_changes_no_result(monkeypatch):
 
 def test_the_predictor_extrapolates_the_last_points_on_the_same_discretisation():
     """prediction(): exact for unknowns quadratic in the swept value through three points, linear through two,
-    quartic through five (the last PREDICTOR_POINTS kept);
+    quintic through six (the last PREDICTOR_POINTS kept);
     a point on another mesh ends the run it extrapolates from; repeated values or one point give None."""
     from types import SimpleNamespace
 
@@ -88,17 +88,17 @@ def test_the_predictor_extrapolates_the_last_points_on_the_same_discretisation()
     assert prediction(2.0, repeated) is None
     assert len(chain.points) == 4 and chain.points[-1].value == 1.5
 
-    from granmodel.studies.sweep import PREDICTOR_POINTS  # a quartic through the last five, kept five
+    from granmodel.studies.sweep import PREDICTOR_POINTS  # a quintic through the last six, kept six
 
-    def quartic(v):
-        return a + b * v + c * v * v - 0.25 * v ** 3 + 0.125 * np.ones(4) * v ** 4
+    def quintic(v):
+        return a + b * v + c * v * v - 0.25 * v ** 3 + 0.125 * np.ones(4) * v ** 4 - 0.0625 * v ** 5
 
-    assert PREDICTOR_POINTS == 5
+    assert PREDICTOR_POINTS == 6
     longer = Chain()
-    for v in (-1.0, 0.0, 0.5, 1.25, 1.5, 1.75):
-        longer.add(v, SimpleNamespace(discrete=Discrete("isotropic", mesh, quartic(v), {})))
-    assert [pt.value for pt in longer.points] == [0.0, 0.5, 1.25, 1.5, 1.75]
-    np.testing.assert_allclose(prediction(2.0, longer).unknowns, quartic(2.0), rtol=1e-11)
+    for v in (-1.5, -1.0, 0.0, 0.5, 1.25, 1.5, 1.75):
+        longer.add(v, SimpleNamespace(discrete=Discrete("isotropic", mesh, quintic(v), {})))
+    assert [pt.value for pt in longer.points] == [-1.0, 0.0, 0.5, 1.25, 1.5, 1.75]
+    np.testing.assert_allclose(prediction(2.0, longer).unknowns, quintic(2.0), rtol=1e-11)
 
     from granmodel.solution import HalfMesh  # the half-mesh offsets are extrapolated with the unknowns
 

@@ -1,6 +1,8 @@
 """Pieces shared by models: the logit map of the volume fraction and the wall's parameter blocks."""
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import casadi as ca
 import numpy as np
 
@@ -24,13 +26,32 @@ def wall_parameters(n_nodes: int) -> list:
     return [("e_w", 1), ("beta", 6), ("monomials", 6 * n), ("weights", n), ("mu", 3), ("I3", 27), ("projector", 3)]
 
 
+_RULE_BLOCKS: OrderedDict = OrderedDict()  # id of a padded rule → (the rule, its flat blocks), the most recent few
+RULE_BLOCKS_KEPT = 16
+
+
+def _rule_blocks(rule) -> dict:
+    """The rule's blocks of :func:`wall_parameters` as flat read-only vectors (monomials and I3 column-major), made
+    once per (padded, memoised: one per geometry) rule rather than once per problem of a sweep."""
+    found = _RULE_BLOCKS.get(id(rule))
+    if found is not None and found[0] is rule:
+        return found[1]
+    arr = rule.arrays()
+    blocks = {"monomials": arr.monomials.ravel(order="F"), "weights": arr.weights, "mu": arr.mu,
+              "I3": arr.I3.ravel(order="F")}
+    for value in blocks.values():
+        value.flags.writeable = False
+    _RULE_BLOCKS[id(rule)] = (rule, blocks)  # held: its id is not reused while kept
+    while len(_RULE_BLOCKS) > RULE_BLOCKS_KEPT:
+        _RULE_BLOCKS.popitem(last=False)
+    return blocks
+
+
 def wall_values(setup, n_nodes: int) -> dict:
     """Numeric values of :func:`wall_parameters` for a problem."""
-    arr = setup.rule.padded(n_nodes).arrays()
     proj = setup.projector
-    return {"e_w": setup.boundary.restitution, "beta": pairs_of(setup.beta),
-            "monomials": arr.monomials.ravel(order="F"), "weights": arr.weights, "mu": arr.mu,
-            "I3": arr.I3.ravel(order="F"), "projector": [proj[0, 0], proj[1, 1], proj[0, 1]]}
+    return {"e_w": setup.boundary.restitution, "beta": pairs_of(setup.beta), **_rule_blocks(setup.rule.padded(n_nodes)),
+            "projector": [proj[0, 0], proj[1, 1], proj[0, 1]]}
 
 
 def wall_symbols(P: dict, n_nodes: int):

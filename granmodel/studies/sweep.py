@@ -274,10 +274,13 @@ def _start_discretisation(problem: Problem, previous: Solution | None) -> Proble
     return problem.replace("solver.mesh_intervals", max(n, opts.mesh_intervals))
 
 
-PREDICTOR_POINTS = 5  # the predictor's polynomial goes through up to this many last points: a quartic.  Residual
+PREDICTOR_POINTS = 6  # the predictor's polynomial goes through up to this many last points: a quintic.  Residual
 #   evaluations on the isotropic sweeps (θ 50 and 10 points, m_t 40, E 30), for 3 / 4 / 5 / 6 / 7 points:
 #   366/348/330/318/317, 103/99/96/94/94, 383/368/355/341/339, 276/260/252/249/258; the anisotropic θ sweep's
-#   fine-mesh Newton steps a point 5.07 → 4.41 (3 → 5); the secant (2) needs 15 % more than the quadratic
+#   fine-mesh Newton steps a point 5.07 → 4.41 (3 → 5); the secant (2) needs 15 % more than the quadratic.
+#   Measured again with every evaluation counted (fine and half mesh; θ 50, m_t 40 on [2, 12], E 30 on [1, 10],
+#   anisotropic θ 50) for 5 / 6 / 7: 331/318/317, 317/308/312, 258/248/257, 514/466/440 — six is the best or
+#   within 1 % of it on every isotropic sweep
 
 
 @dataclass(frozen=True)
@@ -319,7 +322,7 @@ def _lagrange_weight(x: float, xs: list, k: int) -> float:
 def prediction(value, chain: Chain) -> Discrete | None:
     """The unknowns at ``value`` extrapolated from the chain's last converged points (natural-parameter
     continuation's predictor): the Lagrange polynomial through those of the most recent point's model,
-    build structure and mesh — up to :data:`PREDICTOR_POINTS` (a quartic; two: the secant) — or None: fewer
+    build structure and mesh — up to :data:`PREDICTOR_POINTS` (a quintic; two: the secant) — or None: fewer
     than two, a value that is not a number, or two points at one value.  Where those points' error estimates
     share a half mesh, the half-mesh offsets (:class:`~granmodel.solution.HalfMesh`) are extrapolated by the
     same polynomial: the start of the point's own half-mesh Newton.  Only a first guess: the solve judges
