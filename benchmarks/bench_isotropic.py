@@ -141,7 +141,9 @@ def main() -> dict:
     api_times, bvp_times = [t for t, _ in api_runs], [run[0] for run in bvp_runs]
     api_s, bvp_s = float(np.median(api_times)), float(np.median(bvp_times))
     paired = [b / a for a, b in zip(api_times, bvp_times)]
-    _, bvp_failures, bvp_error = bvp_runs[-1]
+    # the definition before 2026-12-25: solve_bvp's cold first point not timed (the full API's is)
+    paired_first_untimed = [(run[0] - run[3]) / a for a, run in zip(api_times, bvp_runs)]
+    _, bvp_failures, bvp_error, _ = bvp_runs[-1]
     profile = profile_table(problem, thetas)
     vm_s = vm_sweep(problem, thetas)
     report = {
@@ -163,9 +165,15 @@ def main() -> dict:
         "ratio_solve_bvp_over_full_api_best": min(bvp_times) / min(api_times),
         "ratio_solve_bvp_over_full_api_paired_median": float(np.median(paired)),
         "ratio_solve_bvp_over_full_api_paired_range": [float(min(paired)), float(max(paired))],
+        "sweep50_solve_bvp_first_point_cold_s": float(np.median([run[3] for run in bvp_runs])),
+        "ratio_solve_bvp_first_point_untimed_over_full_api_paired_median": float(np.median(paired_first_untimed)),
+        "ratio_solve_bvp_first_point_untimed_over_full_api_paired_range": [float(min(paired_first_untimed)),
+                                                                           float(max(paired_first_untimed))],
         "sweep_repeats": f"full-API and solve_bvp sweeps {SWEEP_REPEATS} times each, alternating: medians, "
                          "bests (_best_s), and the ratio of each back-to-back pair (_paired_: its median and "
-                         "range; the machine's speed drifts less within a pair than across the run)",
+                         "range; the machine's speed drifts less within a pair than across the run). Both sweeps "
+                         "solve their first point cold inside the timing; _first_point_untimed_: solve_bvp's cold "
+                         "first point left out of its time, as this benchmark did before 2026-12-25",
         "full_api_profile": profile,
         "notes": "full-API sweep adds per point: Problem validation, collision-rule build, summary "
                  "(heights by quadrature, density peak by root finding) and the half-mesh error estimate",
@@ -175,9 +183,10 @@ def main() -> dict:
 
 def solve_bvp_sweep(problem: Problem, thetas, reference, tol: float = 1e-3):
     """The same 50-point sweep with scipy's solve_bvp on the same equations (the independent implementation
-    of tests/oracle, s = 1 − m/m_t), each point warm-started from the previous point's mesh and values; the
-    time (with the same summary per point), the failures, and the worst relative error of the summary's
-    temperatures, densities and heights against the full-API sweep (whose error estimate is ≤ 1e-6)."""
+    of tests/oracle, s = 1 − m/m_t): the first point cold (the oracle's solve), each other point warm-started
+    from the previous point's mesh and values; the time (with the same summary per point), the failures, the
+    worst relative error of the summary's temperatures, densities and heights against the full-API sweep
+    (whose error estimate is ≤ 1e-6), and the time of the cold first point."""
     from scipy.integrate import solve_bvp
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository root: tests.oracle
@@ -189,14 +198,17 @@ def solve_bvp_sweep(problem: Problem, thetas, reference, tol: float = 1e-3):
     spacing_alpha = b.spacing_t if b.spacing_alpha is None else b.spacing_alpha  # a square array: Δ_α = Δ_t
     angle = 90.0 if b.angle_deg is None else b.angle_deg
     rule = array_rule(b.spacing_t, spacing_alpha, angle, b.size_ratio)
-    first = solve_isotropic(m_t, e, e_w, vibration_beta(v.energy, thetas[0], v.phi_deg, v.phase_nt_deg,
-                                                        v.phase_ntau_deg), rule, tol=tol)
-    x, y = first.bvp.x, first.bvp.y
     failures, worst = 0, 0.0
     t0 = time.perf_counter()
-    for theta, ref in zip(thetas, reference.solutions):
+    # the first point cold, as the full-API sweep's first point is (timed on both sides; until 2026-12-25 this
+    # solve ran before the timing and the first point was then re-solved warm from it)
+    first = solve_isotropic(m_t, e, e_w, vibration_beta(v.energy, thetas[0], v.phi_deg, v.phase_nt_deg,
+                                                        v.phase_ntau_deg), rule, tol=tol)
+    first_s = time.perf_counter() - t0
+    x, y = first.bvp.x, first.bvp.y
+    for k, (theta, ref) in enumerate(zip(thetas, reference.solutions)):
         beta = vibration_beta(v.energy, float(theta), v.phi_deg, v.phase_nt_deg, v.phase_ntau_deg)
-        res = solve_bvp(lambda ss, yy: _rhs(ss, yy, m_t, e), lambda ya, yb: np.array(
+        res = first.bvp if k == 0 else solve_bvp(lambda ss, yy: _rhs(ss, yy, m_t, e), lambda ya, yb: np.array(
             [ya[1], m_t * yb[1] - base_flux(yb[0], m_t, e_w, beta, rule)]), x, y, S=S_SINGULAR, tol=tol,
             max_nodes=100000)
         if not (res.success and np.all(res.y[0] > 0)):
@@ -206,8 +218,8 @@ def solve_bvp_sweep(problem: Problem, thetas, reference, tol: float = 1e-3):
         sol = IsotropicSolution(m_t, e, res, slip_velocity(float(res.sol(1.0)[0]) ** 2, beta, rule))
         got = sol.summary()  # the same summary as the API's (density peak, heights): the same sweep
         keys = ("T_sqrt_base", "T_sqrt_top", "nu_base", "nu_max", "beta_d", "beta")
-        worst = max(worst, max(abs(got[k] - ref.summary[k]) / abs(ref.summary[k]) for k in keys))
-    return time.perf_counter() - t0, failures, worst
+        worst = max(worst, max(abs(got[key] - ref.summary[key]) / abs(ref.summary[key]) for key in keys))
+    return time.perf_counter() - t0, failures, worst, first_s
 
 
 def profile_table(problem: Problem, thetas, rows: int = 12) -> list:

@@ -110,7 +110,8 @@ class NumericFunction:
             rows = [None if d else np.array(f.sparsity_out(i).find()) for i, d in enumerate(dense)]  # column-major
             numel = [f.numel_out(i) for i in range(f.n_out())]
             held = [None] * len(ins)  # per input: the frozen array its buffer holds a copy of (__call__)
-            state = self._local.state = (current, f, run, ins, outs, rows, numel, buf, held)  # f and buf kept alive
+            all_dense = all(r is None for r in rows)
+            state = self._local.state = (current, f, run, ins, outs, rows, numel, buf, held, all_dense)  # f, buf alive
         return state
 
     def __call__(self, *args) -> list:
@@ -119,7 +120,10 @@ class NumericFunction:
         for every point, as CasADi does).  An array that is read-only and owns its data (a simulation's parameter
         vector: 2 730 numbers for the isotropic default wall) is copied into its input's buffer once, not again
         while it is given again."""
-        _, _, run, ins, outs, rows, numel, _, held = self._state()
+        state = getattr(self._local, "state", None)  # the current mode's buffers (_state, inlined: ~20 calls a point)
+        if state is None or state[0] != (native.mode() if self.native else "never"):
+            state = self._state()
+        _, _, run, ins, outs, rows, numel, _, held, all_dense = state
         for i, (buffer, value) in enumerate(zip(ins, args)):
             if value is held[i]:  # frozen, and in the buffer already
                 continue
@@ -137,6 +141,8 @@ class NumericFunction:
                 value = np.tile(value, buffer.size // value.size)  # a mapped function's repeated input
             buffer[:] = value
         run()
+        if all_dense:
+            return [out.copy() for out in outs]
         result = []
         for k, out in enumerate(outs):
             if rows[k] is None:
