@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -90,7 +90,12 @@ class Outputs(ABC):
     def __init__(self, model, compiled, X, p, setup):
         self.model, self.compiled, self.X, self.p, self.setup = model, compiled, X, p, setup
         self.m_t, self.e = float(setup.mass_holdup), float(setup.restitution)
-        self._interp = compiled.interpolant(X)
+
+    @cached_property
+    def _interp(self):
+        """The collocation polynomials of X (:meth:`CollocationProblem.interpolant`), made on first use: a sweep
+        point whose summary is compiled never evaluates them."""
+        return self.compiled.interpolant(self.X)
 
     @property
     @abstractmethod

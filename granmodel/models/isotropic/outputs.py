@@ -1,6 +1,8 @@
 """Profiles, summary quantities and conservation checks of a solved Chapter 5 problem."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.integrate import simpson
 
@@ -95,8 +97,8 @@ class IsotropicOutputs(Outputs):
 
     def __init__(self, model, compiled, X, p, setup):
         super().__init__(model, compiled, X, p, setup)
-        w0 = float(model.from_states(np.asarray(X, float)[compiled.positions["nodes"][0]])[0])  # node 0's states
-        self.base = model.base_values(w0, p)
+        ln_w0 = compiled.positions["nodes"][0][model.states.slice("ln_w").start]  # node 0's ln w, by name
+        self.base = model.base_values(math.exp(float(np.asarray(X, float)[ln_w0])), p)
 
     @property
     def coordinate_top(self) -> float:
