@@ -20,7 +20,7 @@ T, TAU, N = 0, 1, 2
 
 def cosd(deg):
     """cos of degrees, exact (0, ±1) at multiples of 90° so that ξ = 90° gives exactly no drive."""
-    if isinstance(deg, (int, float)) or np.ndim(deg) == 0:  # a number (isinstance first: np.ndim costs µs)
+    if type(deg) is float or isinstance(deg, int) or np.ndim(deg) == 0:  # a number (np.ndim costs µs)
         deg = float(deg)
         quarter = round(deg / 90.0)
         if abs(deg - 90.0 * quarter) <= 1e-12:
@@ -56,8 +56,8 @@ class StatisticalVibration(InputModel):
         """β_ij = V_i V_j cos ξ_ij (5.8) in floats (a 3×3 of numpy element operations cost ~8 µs, once per
         validated problem: a sweep validates one per point), then one array."""
         th, ph = self.theta_deg, self.phi_deg
-        scale = math.sqrt(3.0 * self.energy)
-        v = (scale * (sind(th) * cosd(ph)), scale * (sind(th) * sind(ph)), scale * cosd(th))  # (t, τ, n)
+        scale, sin_th = math.sqrt(3.0 * self.energy), sind(th)
+        v = (scale * (sin_th * cosd(ph)), scale * (sin_th * sind(ph)), scale * cosd(th))  # (t, τ, n)
         xnt, xnta = self.phase_nt_deg, self.phase_ntau_deg
         cos = [[1.0] * 3 for _ in range(3)]
         cos[N][T] = cos[T][N] = cosd(xnt)

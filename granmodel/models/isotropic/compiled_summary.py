@@ -23,9 +23,11 @@ estimate).  Here the same quantities at the same points with the same rules:
   round-off (last step > :data:`PEAK_STEP_TOLERANCE`) the evaluator's summary is used instead.
 
 Agreement with the evaluator: tests/test_compiled_summary.py (≤ 1e-10 relative on every key) on converged
-solutions.  On an unconverged one (reported as such), whose λ is off the pressure equation, the two steps
-at the collocation points and the evaluator's four can end apart: measured 1e-12 at a residual of 0.13,
-1.4e-7 at 2.9.
+solutions.  On an unconverged one (reported as such), whose λ is off the pressure equation, the one step
+at the collocation points and the evaluator's four can end apart: measured (the driven case's solution with
+random perturbations) 7e-10 at a residual of 0.012, 9e-8 at 0.085, 6e-6 at 1.1, 1e-4 at 3.  (Two steps there
+until 2026-12-25: 1e-12 at 0.13, 1.4e-7 at 2.9; on converged solutions the second step changed the summaries
+by ≤ 4.2e-16 and no error estimate at all, and cost 11 % of the first pass.)
 """
 from __future__ import annotations
 
@@ -44,7 +46,8 @@ from granmodel.models.symbolic import lagrange_basis
 PEAK_NEWTON_STEPS = 10
 PEAK_STEP_TOLERANCE = 1e-13  # relative to the bracket's interval: Newton's last step must be at round-off
 REFINE_STEPS = 4  # as IsotropicModel.refine_logit
-COLLOCATION_REFINE_STEPS = 2  # at the collocation points, from λ that solves the pressure equation to ~1e-10
+COLLOCATION_REFINE_STEPS = 1  # at the collocation points, from λ that solves the pressure equation to ~1e-10:
+#   Newton's one step squares that error (a second step changed the summaries by ≤ 4.2e-16, module docstring)
 POINT_FIELDS = ("w", "q", "nu", "free", "h", "slope")  # rows of point_function's output, by name: FIELD[name]
 FIELD = {name: row for row, name in enumerate(POINT_FIELDS)}
 COLLOCATION_FIELDS = ("nu", "h", "slope")  # the fields the summary takes at the collocation points
