@@ -519,7 +519,8 @@ class CollocationProblem:
 
     def boundary_residuals(self, r: np.ndarray) -> dict:
         """max |R| over the rows of each named boundary block."""
-        return {name: float(np.abs(r[rows]).max()) for name, rows in self.residual_rows.items()}
+        return {name: (abs(float(r[rows.start])) if rows.stop - rows.start == 1 else float(np.abs(r[rows]).max()))
+                for name, rows in self.residual_rows.items()}  # (a one-row block, most of them, without numpy)
 
     def residual_values(self, X, p) -> np.ndarray:
         """R(X; p) as a numpy vector (:attr:`residual`, evaluated without DM conversions)."""

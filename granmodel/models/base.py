@@ -99,7 +99,7 @@ class ProblemSetup:
 
     def energy_input_capacity(self) -> float:
         """Σ W k·β·k: zero iff no collision can receive energy from the vibration (F_ii ≡ 0)."""
-        return float(np.vdot(self.rule.moment_matrix(), self.beta))  # Σ W k·β·k = β : Σ W k kᵀ
+        return float(np.dot(self.rule.moment_matrix().ravel(), self.beta.ravel()))  # β : Σ W k kᵀ
 
 
 def compiled_rule_size(rule_size: int) -> int:
