@@ -61,6 +61,8 @@ GUESS_TABLE_STEP = 0.05  # ln s steps of its table of the isothermal dissipation
 LOGIT_NEWTON_STEPS = 3  # after logit_from_pressure's table or bisection
 LOGIT_TABLE = np.linspace(-60.0, 60.0, 1201)  # λ of logit_from_pressure's table of log p(λ, T = 1), steps of 0.1
 LOGIT_TOLERANCE = 1e-12  # |log p − log pressure| / max(1, |log pressure|) that the table's Newton steps must meet
+PACKING_REFINE_STEPS = 2  # λ's Newton steps in the packing onto the half mesh (packing_function): a start only, and
+#   the sweep's extrapolated offsets absorb what the steps leave; four (until 2026-12-25) changed no residual count
 COMPILED_SUMMARIES_KEPT = 8  # compiled summaries kept, one per mesh, most recent first (compiled_summary)
 
 
@@ -324,8 +326,9 @@ class IsotropicFreeSurface(Model):
     def packing_function(self, fine, coarse) -> NumericFunction:
         """(X, m_t, e) ↦ the unknowns of ``coarse`` from a solution X on ``fine`` (:meth:`IsotropicOutputs.pack_onto`),
         in one call: ``fine``'s collocation polynomials at ``coarse``'s nodes and Legendre points (one sparse
-        product with X), λ there refined on p(ν, T) = m_t(1 − x) ((5.1)–(5.3)) by :func:`compiled_summary.point_function`'s
-        four Newton steps (native code where available, mapped over the points), put in ``coarse``'s order.
+        product with X), λ there refined on p(ν, T) = m_t(1 − x) ((5.1)–(5.3)) by :data:`PACKING_REFINE_STEPS` of
+        :func:`compiled_summary.point_function`'s Newton steps (native code where available, mapped over the points),
+        put in ``coarse``'s order.
         Built once per pair of meshes (the most recent few kept) and native-code mode."""
         table = self._functions.setdefault("packings", OrderedDict())
         entry = recall(table, (id(fine), id(coarse)),
@@ -342,7 +345,7 @@ class IsotropicFreeSurface(Model):
         """The packing as an MX function calling the λ point function (its native code for mode ``current``)."""
         ns, na = self.states.size, self.algebraics.size
         if "lam" not in self._functions:
-            self._functions["lam"] = point_function(self, ("lam",))
+            self._functions["lam"] = point_function(self, ("lam",), PACKING_REFINE_STEPS)
         xn, x = coarse.mesh, coarse.collocation_x().ravel()
         Ly, La = fine.interpolation_matrices(np.concatenate([xn, x]))
         X, m_t, e = ca.MX.sym("X", fine.n_unknowns), ca.MX.sym("m_t"), ca.MX.sym("e")
