@@ -52,3 +52,74 @@ def test_the_solver_remembers_the_contraction_of_the_factors_it_keeps(neighbours
     assert res.converged and res.contraction is not None and solver.contraction(c) == res.contraction
     solver.forget()
     assert solver.contraction(c) is None
+
+
+class _Linear:
+    """R(x) = A x − b: a problem whose chord iteration on factors of another matrix converges linearly."""
+
+    def __init__(self, A, b):
+        self.A, self.b, self.evaluations = A, b, 0
+
+    def residual_values(self, x, p):
+        self.evaluations += 1
+        return self.A @ x - self.b
+
+
+class _Factors:
+    def __init__(self, M):
+        self.M = M
+
+    def solve(self, rhs):
+        return np.linalg.solve(self.M, rhs)
+
+
+def test_chord_steps_on_the_same_factors_are_mixed_and_converge_in_fewer_steps():
+    """chord_newton mixes its second and later steps on one set of factors (Anderson, depth one): on a linear
+    problem with stale factors whose error contracts slowly along one direction (0.6 a step) and fast along the
+    others (0.05), the chord error's usual shape, it meets the tolerance in far fewer steps than the plain chord
+    iteration, counted here with the same factors."""
+    rng = np.random.default_rng(1)
+    n = 40
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    A = np.eye(n) * 4.0 + rng.standard_normal((n, n)) * 0.3
+    D = Q @ np.diag([0.6] + [0.05] * (n - 1)) @ Q.T  # I − M⁻¹A: the plain chord step's error map
+    M = A @ np.linalg.inv(np.eye(n) - D)
+    b = rng.standard_normal(n)
+    x0 = np.zeros(n)
+    plain, x, steps = _Factors(M), x0.copy(), 0
+    while np.abs(A @ x - b).max() > 1e-10 and steps < 100:
+        x = x + plain.solve(b - A @ x)
+        steps += 1
+    assert 40 <= steps < 100  # a slow, linear chord iteration
+    problem = _Linear(A, b)
+    res, _ = chord_newton(problem, x0, None, 1e-10, 100, plain, contraction=1.0,
+                          linearise=lambda x, p: pytest.fail("the given factors are kept"))
+    assert res.converged and np.abs(A @ res.x - b).max() <= 1e-10
+    assert res.iterations <= steps // 3, (res.iterations, steps)
+    assert problem.evaluations <= res.iterations + 1 + 3  # a mixed step evaluated again only where it failed
+
+
+def test_a_mixed_step_that_does_not_descend_is_replaced_by_the_plain_step():
+    """_anderson's step is kept only where it lowers ‖R‖∞: given a history that makes the mixing overshoot, the
+    chord iteration still takes the plain step (no refactoring) and converges."""
+    from granmodel.solvers import newton
+
+    A = np.diag([1.0, 2.0, 3.0])
+    b = np.array([1.0, -1.0, 0.5])
+    factors = _Factors(A * 1.1)  # contraction 0.09: two plain steps take R from 1 to ~1e-2
+    real = newton._anderson
+    calls = []
+
+    def overshoot(x, step, history):
+        calls.append(1)
+        return x + 50.0 * step  # far past the solution: ‖R‖ grows
+
+    newton._anderson = overshoot
+    try:
+        problem = _Linear(A, b)
+        res, _ = chord_newton(problem, np.zeros(3), None, 1e-10, 60, factors, contraction=1.0,
+                              linearise=lambda x, p: pytest.fail("a failed mixing must not refactor"))
+    finally:
+        newton._anderson = real
+    assert res.converged and calls
+    assert problem.evaluations == res.iterations + 1 + len(calls)  # each failed mixing: one more evaluation
