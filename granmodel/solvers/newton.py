@@ -288,7 +288,7 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
             and tolerance < res < np.inf and 0.0 < expected_contraction < 1.0 \
             and math.log(res / tolerance) / -math.log(expected_contraction) > refresh_steps:
         lu = None
-    given, seen, history = lu, None, None
+    given, seen = lu, None
     max_iterations = min(max_iterations, CHORD_MAX_ITERATIONS)
     for it in range(1, max_iterations + 1):
         if res <= tolerance:
@@ -303,16 +303,9 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
                 break
             last = lu
             fresh, factorisations = True, factorisations + 1
-        step = lu.solve(-r)
-        trial, mixed = x + step, history is not None and history[2] is lu
-        if mixed:  # the last step was on these factors: Anderson's mixing of the two, no more evaluations
-            trial = _anderson(x, step, history)
+        trial = x + lu.solve(-r)
         r_trial = _residual(problem, trial, p)
         res_trial = _norm(r_trial)
-        if mixed and not res_trial < res:  # the mixing did not help: the plain chord step after all
-            trial = x + step
-            r_trial = _residual(problem, trial, p)
-            res_trial = _norm(r_trial)
         if lu is given and math.isfinite(res_trial):
             seen = max(seen or 0.0, res_trial / res)
         if not res_trial < res:
@@ -321,27 +314,11 @@ def chord_newton(problem, x0, p, tolerance, max_iterations, lu=None, contraction
             lu = None  # stale factors: refactor at the current point
             continue
         fresh = False
-        history = (x, step, lu)
         if res_trial > contraction * res:
             lu = None
         x, r, res = trial, r_trial, res_trial
     return NewtonResult(x, res <= tolerance, max_iterations, res, "chord-newton", "no fast convergence", r=r,
                         contraction=seen), last
-
-
-def _anderson(x: np.ndarray, step: np.ndarray, history: tuple) -> np.ndarray:
-    """The next chord iterate by Anderson mixing of depth one (Walker & Ni, SIAM J. Numer. Anal. 49 (2011) 1715)
-    on the fixed-point map G(x) = x − M⁻¹R(x) of the chord factors M: from x with its step f = −M⁻¹R(x) and the
-    last iterate and step (x₀, f₀) on the same factors, x + f − γ(Δx + Δf), Δx = x − x₀, Δf = f − f₀, with γ the
-    least-squares minimiser of |f − γΔf| (γ = Δf·f / Δf·Δf); x + f where Δf = 0.  The chord iteration converges
-    linearly at the factors' contraction; the mixing takes out the error's component along the last change of
-    the step (docs/solver.md, "Chord steps: Anderson mixing")."""
-    x_before, step_before, _ = history
-    df = step - step_before
-    denom = float(df @ df)
-    if not denom > 0.0:
-        return x + step
-    return x + step - (float(df @ step) / denom) * (x - x_before + df)
 
 
 def damped_newton(problem, x0, p, tolerance, max_iterations, linearise=None) -> NewtonResult:
