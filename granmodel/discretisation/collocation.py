@@ -120,10 +120,7 @@ class NumericFunction:
         for every point, as CasADi does).  An array that is read-only and owns its data (a simulation's parameter
         vector: 2 730 numbers for the isotropic default wall) is copied into its input's buffer once, not again
         while it is given again."""
-        state = getattr(self._local, "state", None)  # the current mode's buffers (_state, inlined: ~20 calls a point)
-        if state is None or state[0] != (native.mode() if self.native else "never"):
-            state = self._state()
-        _, _, run, ins, outs, rows, numel, _, held, all_dense = state
+        _, _, run, ins, outs, rows, numel, _, held, all_dense = self._state()
         for i, (buffer, value) in enumerate(zip(ins, args)):
             if value is held[i]:  # frozen, and in the buffer already
                 continue

@@ -8,6 +8,7 @@ import numpy as np
 
 from granmodel.geometry.quadrature import RuleArrays
 from granmodel.layout import pairs_of, symmetric_2d_from_pairs, symmetric_from_pairs
+from granmodel.memo import recall
 
 
 def logit_packing(packing_limit: float, lam):
@@ -33,18 +34,15 @@ RULE_BLOCKS_KEPT = 16
 def _rule_blocks(rule) -> dict:
     """The rule's blocks of :func:`wall_parameters` as flat read-only vectors (monomials and I3 column-major), made
     once per (padded, memoised: one per geometry) rule rather than once per problem of a sweep."""
-    found = _RULE_BLOCKS.get(id(rule))
-    if found is not None and found[0] is rule:
-        return found[1]
-    arr = rule.arrays()
-    blocks = {"monomials": arr.monomials.ravel(order="F"), "weights": arr.weights, "mu": arr.mu,
-              "I3": arr.I3.ravel(order="F")}
-    for value in blocks.values():
-        value.flags.writeable = False
-    _RULE_BLOCKS[id(rule)] = (rule, blocks)  # held: its id is not reused while kept
-    while len(_RULE_BLOCKS) > RULE_BLOCKS_KEPT:
-        _RULE_BLOCKS.popitem(last=False)
-    return blocks
+    def build():
+        arr = rule.arrays()
+        blocks = {"monomials": arr.monomials.ravel(order="F"), "weights": arr.weights, "mu": arr.mu,
+                  "I3": arr.I3.ravel(order="F")}
+        for value in blocks.values():
+            value.flags.writeable = False
+        return rule, blocks  # held: its id is not reused while kept
+
+    return recall(_RULE_BLOCKS, id(rule), build, RULE_BLOCKS_KEPT, valid=lambda found: found[0] is rule)[1]
 
 
 def wall_values(setup, n_nodes: int) -> dict:

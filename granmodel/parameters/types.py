@@ -26,6 +26,8 @@ from typing import Annotated, Any
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Strict, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
+from granmodel.memo import recall
+
 
 def _kind(value: Any) -> str:
     return "a boolean" if isinstance(value, bool) else f"a {type(value).__name__}"
@@ -200,14 +202,8 @@ def json_key(model: BaseModel) -> str:
     id is not reused while it is kept."""
     if not type(model).model_config.get("frozen"):
         return model.model_dump_json()
-    found = _JSON_KEYS.get(id(model))
-    if found is not None and found[0] is model:
-        return found[1]
-    text = model.model_dump_json()
-    _JSON_KEYS[id(model)] = (model, text)
-    while len(_JSON_KEYS) > JSON_KEYS_KEPT:
-        _JSON_KEYS.popitem(last=False)
-    return text
+    return recall(_JSON_KEYS, id(model), lambda: (model, model.model_dump_json()), JSON_KEYS_KEPT,
+                  valid=lambda found: found[0] is model)[1]
 
 
 class InputModel(BaseModel):

@@ -20,7 +20,7 @@ T, TAU, N = 0, 1, 2
 
 def cosd(deg):
     """cos of degrees, exact (0, ±1) at multiples of 90° so that ξ = 90° gives exactly no drive."""
-    if type(deg) is float or isinstance(deg, int) or np.ndim(deg) == 0:  # a number (np.ndim costs µs)
+    if isinstance(deg, (int, float)) or np.ndim(deg) == 0:  # a number (isinstance first: np.ndim costs µs)
         deg = float(deg)
         quarter = round(deg / 90.0)
         if abs(deg - 90.0 * quarter) <= 1e-12:

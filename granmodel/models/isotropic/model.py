@@ -63,6 +63,7 @@ LOGIT_TABLE = np.linspace(-60.0, 60.0, 1201)  # λ of logit_from_pressure's tabl
 LOGIT_TOLERANCE = 1e-12  # |log p − log pressure| / max(1, |log pressure|) that the table's Newton steps must meet
 PACKING_REFINE_STEPS = 2  # λ's Newton steps in the packing onto the half mesh (packing_function): a start only, and
 #   the sweep's extrapolated offsets absorb what the steps leave; four (until 2026-12-25) changed no residual count
+LOG_PRESSURE_TABLES_KEPT = 8  # restitutions whose table of log p(λ, 1) is kept (logit_from_pressure)
 COMPILED_SUMMARIES_KEPT = 8  # compiled summaries kept, one per mesh, most recent first (compiled_summary)
 
 
@@ -255,14 +256,12 @@ class IsotropicFreeSurface(Model):
     def _log_pressure_table(self, e: float) -> np.ndarray:
         """log p(λ, T = 1) on :data:`LOGIT_TABLE` (read-only), kept for the last few restitutions e: a function of
         the closure and e alone, which a cold guess asks for twice."""
-        tables = self._functions.setdefault("log_pressure_table", {})
-        if e not in tables:
-            while len(tables) >= 8:
-                tables.pop(next(iter(tables)))
+        def build():
             table = self.log_pressure(LOGIT_TABLE, 1.0, e)
             table.flags.writeable = False
-            tables[e] = table
-        return tables[e]
+            return table
+
+        return recall(self._functions.setdefault("log_pressure_table", OrderedDict()), e, build, LOG_PRESSURE_TABLES_KEPT)
 
     def logit_by_bisection(self, pressure: np.ndarray, T: np.ndarray, e: float) -> np.ndarray:
         """λ solving p(ν, T) = pressure > 0 for any closure whose log p increases with λ: bisection on
